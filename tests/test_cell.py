@@ -95,9 +95,9 @@ def test_side_camera_sees_the_work_surface(cell: SimCell) -> None:
     image = cell.render_side(320, 240)
     assert image.shape == (240, 320, 3) and image.dtype == np.uint8
     intrinsics, world_T_camera = cell.side_camera
-    # The work-surface corners project inside the default 640x480 image.
+    # The corners of the square where scenes lie (centres within 0.19 m) project inside the image.
     for x in (-0.25, 0.25):
-        for y in (-0.3, 0.3):
+        for y in (-0.25, 0.25):
             p = np.linalg.inv(world_T_camera) @ np.array([x, y, 0.0, 1.0])
             assert p[2] > 0
             u = intrinsics.fx * p[0] / p[2] + intrinsics.cx

@@ -116,3 +116,18 @@ def test_tracker_keeps_ids_when_objects_move_a_little():
     ids = {d.class_name: d.id for d in second}
     assert ids["cap"] == first[0].id and ids["shaft"] == first[1].id
     assert ids["spring"] not in (first[0].id, first[1].id)
+
+
+def test_tracker_keeps_an_id_when_perception_renames_the_class():
+    tracker = Tracker(gate_m=0.05)
+    first = tracker.update([Detection(0, "cap", (0.0, 0.0), 100, 1e-3, 0.0), Detection(1, "shaft", (0.1, 0.0), 100, 1e-3, 0.0)])
+    # The cap is now seen as a spring beside where it was; the shaft stays a shaft.
+    second = tracker.update([Detection(0, "spring", (0.005, 0.0), 100, 1e-3, 0.0),
+                             Detection(1, "shaft", (0.1, 0.0), 100, 1e-3, 0.0)])
+    assert [d.id for d in second] == [first[0].id, first[1].id]
+    # A same-class detection wins over a nearer renamed one.
+    tracker = Tracker(gate_m=0.05)
+    (cap,) = tracker.update([Detection(0, "cap", (0.0, 0.0), 100, 1e-3, 0.0)])
+    third = tracker.update([Detection(0, "spring", (0.01, 0.0), 100, 1e-3, 0.0),
+                            Detection(1, "cap", (0.03, 0.0), 100, 1e-3, 0.0)])
+    assert third[1].id == cap.id and third[0].id != cap.id

@@ -89,3 +89,40 @@ def test_an_empty_heightmap_at_the_target_means_look_again_then_give_up():
 @pytest.mark.parametrize("target", ["spoon", "17"])
 def test_an_unknown_target_gives_no_report(target):
     assert planner(ScriptedCell(SCENE, script=[])).run(target=target) == []
+
+
+def test_an_action_that_was_refused_or_changed_nothing_is_not_repeated():
+    cell = ScriptedCell(SCENE, script=[])  # every grasp misses and the heightmap stays the same
+    refused = []
+
+    def grasp(x, y, z, yaw):
+        if not refused:
+            refused.append((x, y))
+            return GraspResult(False, "out of reach")
+        return GraspResult(True, None, False)
+
+    cell.grasp = grasp
+    (report,) = planner(cell).run()
+    chosen = [(s.rotation, *s.pixel) for s in report.steps]
+    assert report.steps[0].refused == "out of reach"
+    assert len(set(chosen)) == len(chosen) == CFG.action_budget
+
+
+def test_an_action_that_changed_the_state_may_be_chosen_again():
+    cell = ScriptedCell(SCENE, script=[])
+    captures = []
+    base = cell.capture
+
+    def capture(xy):  # the scene changes after every action (a higher heap each time)
+        hm = base(xy)
+        captures.append(xy)
+        hm[hm > 0] += 0.02 * len(captures)
+        return hm
+
+    cell.capture = capture
+    p = planner(cell)
+    excluded = []
+    act = p.agent.act
+    p.agent.act = lambda hm, **kw: excluded.append(len(kw["excluded"])) or act(hm, **kw)
+    (report,) = p.run()
+    assert report.actions == CFG.action_budget and excluded == [0] * CFG.action_budget

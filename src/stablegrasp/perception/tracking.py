@@ -1,7 +1,10 @@
 """Stable object ids from one side image to the next, and matching detections to known positions.
 
-Objects move only when the robot acts on them, so a detection keeps the id of the previous one of its
-class nearest to it (an optimal one-to-one assignment, within ``gate_m``); a new object gets a new id.
+Objects move only when the robot acts on them, so a detection keeps the id of the previous detection
+nearest to it (an optimal one-to-one assignment, within ``gate_m``); a new object gets a new id.
+Perception sometimes names an object's class differently from one image to the next (a block seen on
+another face, a tooth turned over), so a change of class does not break the track; it costs
+``CLASS_CHANGE_M`` of distance, so that a detection of the same class wins when there is one.
 """
 
 from __future__ import annotations
@@ -14,12 +17,17 @@ from scipy.optimize import linear_sum_assignment
 
 from stablegrasp.perception.detect import Detection
 
+CLASS_CHANGE_M = 0.03
 
-def match(a_xy: np.ndarray, b_xy: np.ndarray, gate_m: float) -> list[tuple[int, int]]:
-    """Optimal one-to-one pairs (i, j) of points a_xy (N, 2) and b_xy (M, 2) nearer than ``gate_m``."""
+
+def match(a_xy: np.ndarray, b_xy: np.ndarray, gate_m: float, extra: np.ndarray | None = None) -> list[tuple[int, int]]:
+    """Optimal one-to-one pairs (i, j) of points a_xy (N, 2) and b_xy (M, 2) nearer than ``gate_m``;
+    ``extra`` (N, M) metres is added to the distances (a pair's cost beyond its distance)."""
     if len(a_xy) == 0 or len(b_xy) == 0:
         return []
     distance = np.linalg.norm(np.asarray(a_xy)[:, None, :] - np.asarray(b_xy)[None, :, :], axis=-1)
+    if extra is not None:
+        distance = distance + extra
     rows, cols = linear_sum_assignment(distance)
     return [(int(i), int(j)) for i, j in zip(rows, cols) if distance[i, j] < gate_m]
 
@@ -34,14 +42,12 @@ class Tracker:
 
     def update(self, detections: Sequence[Detection]) -> list[Detection]:
         """The detections of a new image with the ids of the objects they continue."""
-        ids: dict[int, int] = {}
-        for name in {d.class_name for d in detections}:
-            new = [k for k, d in enumerate(detections) if d.class_name == name]
-            old = [d for d in self._known if d.class_name == name]
-            pairs = match(np.array([old_d.center_xy for old_d in old]).reshape(-1, 2),
-                          np.array([detections[k].center_xy for k in new]).reshape(-1, 2), self.gate_m)
-            for i, j in pairs:
-                ids[new[j]] = old[i].id
+        old = self._known
+        changed = np.array([[a.class_name != b.class_name for b in detections] for a in old], float)
+        pairs = match(np.array([d.center_xy for d in old]).reshape(-1, 2),
+                      np.array([d.center_xy for d in detections]).reshape(-1, 2), self.gate_m,
+                      CLASS_CHANGE_M * changed.reshape(len(old), len(detections)))
+        ids = {j: old[i].id for i, j in pairs}
         tracked = []
         for k, d in enumerate(detections):
             if k not in ids:

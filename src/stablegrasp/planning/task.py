@@ -6,11 +6,16 @@ it never reads ground truth. Per target, within the set's action budget:
 1. move the wrist camera above the target's centre (motion planner) and capture a heightmap;
    if the heightmap shows nothing where perception put the target, look again (side camera) and
    re-centre, at most ``MAX_RELOOKS`` times, without spending an action;
-2. the agent decides push or grasp (entropy gate) and where (Q maps, action prior);
+2. the agent decides push or grasp (entropy gate) and where (Q maps, action prior), never repeating
+   an action that was refused or changed nothing in this same state (the greedy policy would repeat
+   it until the budget is spent: a push into the bin wall, a push that moves nothing);
 3. execute the primitive at the pose :func:`~stablegrasp.policy.action.action_pose` gives;
 4. look again: after a grasp that holds something, the held object is placed in the drop zone and
    the target counts as grasped when it is gone from the work surface; otherwise the target's new
    centre comes from the side camera (tracked ids), and a target no longer seen ends the attempt.
+   The heightmap box follows the target only when it moved more than ``RECENTRE_M``: perception's
+   centre wobbles by a millimetre or two, and a box that stays put lets "nothing changed" be read
+   off two heightmaps.
 
 Default order of targets: for bin picking the highest detection first (its height read off one
 wrist capture over each candidate), otherwise the detection nearest to the work-surface centre.
@@ -25,13 +30,15 @@ import numpy as np
 
 from stablegrasp.config import ObjectSetConfig
 from stablegrasp.geometry.heightmap import HeightmapGrid
+from stablegrasp.learning.rewards import heightmap_changed
 from stablegrasp.perception.detect import Detection
 from stablegrasp.perception.tracking import Tracker
 from stablegrasp.policy.action import action_pose
 from stablegrasp.policy.agent import Action, Agent
-from stablegrasp.policy.selection import GRASP, PRIMITIVE_NAMES, occupied_cells
+from stablegrasp.policy.selection import GRASP, PRIMITIVE_NAMES, Decision, occupied_cells
 
 MAX_RELOOKS = 2
+RECENTRE_M = 0.01
 CENTRE_WINDOW_M = 0.02  # half-side of the window around the target centre that must show it
 
 
@@ -156,11 +163,18 @@ class TaskPlanner:
         xy = target.center_xy
         self.log(f"target #{target.id} {target.class_name} at ({xy[0]:+.3f}, {xy[1]:+.3f})")
         relooks = 0
+        excluded: list[Decision] = []  # actions that changed nothing in the current state
+        last: tuple[tuple[float, float], np.ndarray, Decision, bool] | None = None  # box, heightmap, action, refused
         while report.actions < self.cfg.action_budget:
             if (reason := self.cell.move_camera_above(xy)) is not None:
                 report.ended = f"cannot view the target: {reason}"
                 break
             heightmap = self.cell.capture(xy)
+            if last is not None and last[0] == xy and (
+                    last[3] or not heightmap_changed(last[1], heightmap, self.cfg.reward)):
+                excluded.append(last[2])
+            else:
+                excluded = []
             if not self._shows_target(heightmap):
                 relooks += 1
                 seen = self._find(target.id)
@@ -172,7 +186,8 @@ class TaskPlanner:
                 continue
             relooks = 0
             grid = HeightmapGrid(self.cfg.heightmap, xy)
-            record = self._act(heightmap, grid, report)
+            record, decision = self._act(heightmap, grid, report, excluded)
+            last = (xy, heightmap, decision, record.refused is not None)
             if record.holding:
                 self.cell.place_held()
             seen = self._find(target.id)
@@ -187,7 +202,8 @@ class TaskPlanner:
             if seen is None:
                 report.ended = "target no longer seen on the work surface"
                 break
-            xy = seen
+            if np.hypot(seen[0] - xy[0], seen[1] - xy[1]) > RECENTRE_M:
+                xy = seen
         else:
             report.ended = f"action budget of {self.cfg.action_budget} spent"
         self.log(f"target #{target.id}: {'SUCCESS' if report.success else 'failed'} ({report.ended})")
@@ -207,8 +223,9 @@ class TaskPlanner:
                 return d.center_xy
         return None
 
-    def _act(self, heightmap: np.ndarray, grid: HeightmapGrid, report: TargetReport) -> StepRecord:
-        action = self.agent.act(heightmap)
+    def _act(self, heightmap: np.ndarray, grid: HeightmapGrid, report: TargetReport,
+             excluded: Sequence[Decision]) -> tuple[StepRecord, Decision]:
+        action = self.agent.act(heightmap, excluded=excluded)
         d = action.decision
         pose = action_pose(d.primitive, d.rotation, d.row, d.col, heightmap, grid, self.agent.rotations,
                            self.cell.surface_z, self.cfg.primitive)
@@ -232,4 +249,4 @@ class TaskPlanner:
         report.steps.append(record)
         report.actions += 1
         self.steps += 1
-        return record
+        return record, d

@@ -14,6 +14,7 @@ reads ``stablegrasp/weights/<set>/<method>.pt`` inside the package; ``--policy R
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -31,7 +32,6 @@ from stablegrasp.policy.selection import (
     PUSH,
     Decision,
     SelectionRule,
-    best_pixel,
     choose_primitive,
     occupied_cells,
     select,
@@ -91,12 +91,14 @@ class Agent:
         return (None if push_q is None else push_q.numpy()), grasp_q.numpy()
 
     def act(
-        self, heightmap: np.ndarray, *, epsilon: float = 0.0, grasp_only: bool = False
+        self, heightmap: np.ndarray, *, epsilon: float = 0.0, grasp_only: bool = False,
+        excluded: Sequence[Decision] = (),
     ) -> Action:
-        """Choose an action for a heightmap (N, N) metres; ε = 0 is the greedy policy."""
+        """Choose an action for a heightmap (N, N) metres; ε = 0 is the greedy policy. ``excluded``:
+        actions the greedy choice must not repeat (see :mod:`stablegrasp.policy.selection`)."""
         entropy = heightmap_entropy(heightmap, self.cfg.entropy)
         push_q, grasp_q = self.q_maps(heightmap, push=not grasp_only)
-        greedy = select(push_q, grasp_q, heightmap, entropy, self.rule)
+        greedy = select(push_q, grasp_q, heightmap, entropy, self.rule, excluded)
         if epsilon <= 0 or self.rng.random() >= epsilon:
             return Action(greedy, greedy, entropy, explored=False)
         if push_q is None:
@@ -113,11 +115,6 @@ class Agent:
             row, col = (int(v) for v in self.rng.integers(heightmap.shape[0], size=2))
         q = (push_q if primitive == PUSH else grasp_q)[k, row, col]
         return Action(Decision(primitive, k, row, col, float(q)), greedy, entropy, explored=True)
-
-    def greedy_pixel(self, primitive: int, heightmap: np.ndarray) -> Decision:
-        """The best rotation and pixel of a primitive chosen elsewhere (e.g. by a task planner)."""
-        push_q, grasp_q = self.q_maps(heightmap, push=primitive == PUSH)
-        return best_pixel(primitive, push_q, grasp_q, heightmap, self.rule)
 
     # -- weights on disk ---------------------------------------------------------------------------
 

@@ -22,10 +22,15 @@ Ablations switch the gate (then the larger maximum of the raw Q maps chooses the
 prior (then a grasp is the plain argmax of Q) off one at a time.
 
 Arrays: Q maps are (R, N, N) indexed [rotation k, row, col]; the heightmap is (N, N).
+
+``excluded``: actions a caller rules out (the task planner's actions that were refused or changed
+nothing in this very state): each removes its rotation's pixels within ``EXCLUDE_RADIUS_PX``, so the
+greedy policy moves on instead of repeating itself until the budget is spent.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +38,7 @@ import numpy as np
 GRASP, PUSH = 0, 1
 OCCUPIED_M = 0.002  # metres: AP's "s > 0" (see the module docstring)
 PRIMITIVE_NAMES = ("grasp", "push")
+EXCLUDE_RADIUS_PX = 1  # an excluded action also rules out its 8 neighbours (same rotation)
 
 
 @dataclass(frozen=True)
@@ -97,19 +103,34 @@ def choose_primitive(
     return PUSH if float(push_q.max()) > float(grasp_q.max()) else GRASP
 
 
-def best_pixel(primitive: int, push_q: np.ndarray | None, grasp_q: np.ndarray, heightmap: np.ndarray, rule: SelectionRule) -> Decision:
-    """The greedy rotation and pixel of a given primitive."""
+def _without(scores: np.ndarray, primitive: int, excluded: Sequence[Decision]) -> np.ndarray:
+    """``scores`` with the excluded actions of ``primitive`` (and their neighbours) at -inf."""
+    mine = [d for d in excluded if d.primitive == primitive]
+    if not mine:
+        return scores
+    scores = scores.copy()
+    n = scores.shape[-1]
+    r = EXCLUDE_RADIUS_PX
+    for d in mine:
+        scores[d.rotation, max(0, d.row - r):min(n, d.row + r + 1), max(0, d.col - r):min(n, d.col + r + 1)] = -np.inf
+    return scores
+
+
+def best_pixel(primitive: int, push_q: np.ndarray | None, grasp_q: np.ndarray, heightmap: np.ndarray,
+               rule: SelectionRule, excluded: Sequence[Decision] = ()) -> Decision:
+    """The greedy rotation and pixel of a given primitive, leaving out ``excluded`` actions."""
     if primitive == PUSH:
         if push_q is None:
             raise ValueError("a push needs push Q maps")
-        k, row, col = _argmax(push_q)
+        k, row, col = _argmax(_without(push_q, PUSH, excluded))
         return Decision(PUSH, k, row, col, float(push_q[k, row, col]))
-    k, row, col = _argmax(grasp_scores(grasp_q, heightmap, rule))
+    k, row, col = _argmax(_without(grasp_scores(grasp_q, heightmap, rule), GRASP, excluded))
     return Decision(GRASP, k, row, col, float(grasp_q[k, row, col]))
 
 
 def select(
-    push_q: np.ndarray | None, grasp_q: np.ndarray, heightmap: np.ndarray, entropy: float, rule: SelectionRule
+    push_q: np.ndarray | None, grasp_q: np.ndarray, heightmap: np.ndarray, entropy: float, rule: SelectionRule,
+    excluded: Sequence[Decision] = (),
 ) -> Decision:
     """The greedy decision. ``push_q=None`` means grasps only (phase 1 of training)."""
-    return best_pixel(choose_primitive(push_q, grasp_q, entropy, rule), push_q, grasp_q, heightmap, rule)
+    return best_pixel(choose_primitive(push_q, grasp_q, entropy, rule), push_q, grasp_q, heightmap, rule, excluded)

@@ -67,9 +67,16 @@ FLANGE_TO_TIP_CLOSED_M = 0.1735  # fingertip midpoint below the flange with the 
 FLANGE_TO_TIP_OPEN_M = 0.1603  # ... with them open: the 2F-85's tips rise 13 mm as they open
 WRIST_CAMERA_OFFSET_M = (0.0, 0.075, 0.03)  # flange frame: beside the gripper, just below the flange
 
-SIDE_CAMERA_POS = (0.55, -0.55, 0.55)
+# High and steep (67 degrees elevation), in front of the table facing the arm, which parks beyond the
+# work surface. At the first pose, (0.55, -0.55, 0.55) with a 45 degree field (35 degrees elevation),
+# the bin's near walls hid 14 cm of its floor, neighbours hid each other and the far side of the table
+# was foreshortened to 3 mm per pixel. On the development scenes (20 per set) identification went
+# 88 -> 100% (ycb), 94 -> 100% (suspension), 53 -> 72% (blocks), 31 -> 33% (teeth) and the median
+# centre error 5.7 -> 1.1 mm (ycb). Steeper still (82 degrees) loses the side faces that tell VPG's
+# blocks apart (57%).
+SIDE_CAMERA_POS = (0.42, 0.0, 1.00)
 SIDE_CAMERA_TARGET = (0.0, 0.0, 0.0)
-SIDE_CAMERA_FOVY_DEG = 45.0
+SIDE_CAMERA_FOVY_DEG = 30.0  # the square within 0.25 m of the work-surface centre fills the 640x480 image
 SIDE_CAMERA_SIZE = (640, 480)
 
 FINGER_KP = 5000.0
