@@ -88,6 +88,8 @@ def test_bin_floor_is_the_surface() -> None:
     assert cell.surface_z > 0.0
     heightmap, _, _ = cell.capture_heightmap((0.0, 0.0))
     assert np.abs(heightmap).max() < 0.002  # an empty bin: its floor is height 0
+    beside_a_wall, _, _ = cell.capture_heightmap((0.09, -0.09))  # the box reaches over two walls
+    assert np.abs(beside_a_wall).max() < 0.002  # walls are fixture, not scene
 
 
 def test_side_camera_sees_the_work_surface(cell: SimCell) -> None:

@@ -6,6 +6,7 @@ import pytest
 from stablegrasp.config import EntropyConfig, HeightmapConfig
 from stablegrasp.geometry.entropy import heightmap_entropy
 from stablegrasp.geometry.heightmap import (
+    SurfaceBounds,
     HeightmapGrid,
     Intrinsics,
     heightmap_from_depth,
@@ -72,6 +73,15 @@ def test_invalid_depth_pixels_are_ignored():
     assert np.isfinite(hm).all()
 
 
+def test_points_beyond_the_surface_bounds_are_left_out():
+    grid = HeightmapGrid(HeightmapConfig(size_m=0.1, resolution_m=0.01), (0.0, 0.0))
+    points = np.array([[0.01, 0.01, 0.02], [0.04, 0.0, 0.09]])  # an object, and a wall's top
+    full = grid.from_world_points(points, 0.0)
+    bounded = grid.from_world_points(points, 0.0, SurfaceBounds((-0.03, 0.03), (-0.03, 0.03)))
+    assert full.max() == pytest.approx(0.09) and bounded.max() == pytest.approx(0.02)
+    assert np.count_nonzero(bounded) == 1
+
+
 def test_rotation_index_and_yaw():
     assert yaw_of_rotation(4, 16) == pytest.approx(np.pi / 2)
     for k in range(16):
@@ -91,3 +101,13 @@ def test_entropy_grows_with_clutter():
     assert heightmap_entropy(empty, cfg) < heightmap_entropy(one, cfg) < heightmap_entropy(many, cfg)
     p = 400 / 6400
     assert heightmap_entropy(one, cfg) == pytest.approx(-(p * np.log(p) + (1 - p) * np.log(1 - p)))
+
+
+def test_proposed_threshold_sits_just_below_the_least_cluttered_scene():
+    from stablegrasp.cli.calibrate_entropy import propose_threshold
+
+    threshold, accuracy = propose_threshold(np.array([0.1, 0.2, 0.3]), np.array([0.9, 1.0, 1.2]))
+    assert accuracy == 1.0 and 0.85 < threshold < 0.9
+    # Overlapping distributions: among the best separations, the one nearest the clutter.
+    threshold, accuracy = propose_threshold(np.array([0.1, 0.5, 0.95]), np.array([0.9, 1.0, 1.2]))
+    assert accuracy == pytest.approx(5 / 6) and 0.95 < threshold < 1.0

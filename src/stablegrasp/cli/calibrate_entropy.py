@@ -5,8 +5,16 @@
 For N seeded scenes of each kind it builds the scene in the simulated cell, captures the
 target-centred heightmap and takes its entropy: the target alone (phase "alone": nothing to push
 away, grasp) and the target in clutter (phase "clutter": push first). The proposed threshold is the
-one that best separates the two (highest balanced accuracy of "push when H > threshold"; the middle
-of the best gap between measured values). Put it into the set's settings as ``entropy.threshold``.
+one that best separates the two (highest balanced accuracy of "push when H > threshold"), taken at
+the clutter end of that range: just below the least cluttered scene. Put it into the set's settings as
+``entropy.threshold``.
+
+Why the clutter end, not the middle of the gap (the first rule): with the middle, the greedy policy
+pushes until the scene looks almost like the target alone, which dense sets never reach within a
+budget (teeth in a bin, blocks). Measured with the first rule: blocks and teeth pushed 99-100% of their
+actions and grasped nothing (0/5 demos each); suspension without any gate scored 91.7% against 63.3%
+with it. With the clutter end a push is spent only while the surroundings are as complex as freshly
+poured clutter, and the grasp (with the action prior) takes over once a push has made a difference.
 
 Scene seeds are CALIBRATION_SEED_BASE + i: apart from evaluation seeds (0, 1, ...) and from
 training seeds (>= 1,000,000, :mod:`stablegrasp.learning.trainer`).
@@ -35,14 +43,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+CLUTTER_MARGIN_NATS = 1e-3  # the threshold sits this far below the least cluttered value it keeps above
+
+
 def propose_threshold(alone: np.ndarray, clutter: np.ndarray) -> tuple[float, float]:
-    """(threshold, balanced accuracy) of the rule "clutter when H > threshold" that separates best."""
+    """(threshold, balanced accuracy) of the rule "clutter when H > threshold" that separates best,
+    at the clutter end of the best range (see the module docstring)."""
     values = np.unique(np.concatenate([alone, clutter]))
     candidates = np.concatenate([[values[0] - 1e-6], (values[:-1] + values[1:]) / 2.0, [values[-1] + 1e-6]])
     accuracy = np.array([((alone <= t).mean() + (clutter > t).mean()) / 2.0 for t in candidates])
-    best = np.flatnonzero(accuracy == accuracy.max())
-    # Ties span a gap: take its middle, so the threshold keeps the largest margin to both sides.
-    return float((candidates[best[0]] + candidates[best[-1]]) / 2.0), float(accuracy.max())
+    best = candidates[np.flatnonzero(accuracy == accuracy.max())[-1]]
+    above = values[values > best]
+    threshold = above.min() - CLUTTER_MARGIN_NATS if len(above) else best
+    return float(max(threshold, best)), float(accuracy.max())
 
 
 def measure(cfg, scenes: int) -> dict[str, list[float]]:

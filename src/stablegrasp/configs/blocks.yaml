@@ -6,5 +6,5 @@ surface: table
 heightmap: {size_m: 0.24, resolution_m: 0.003}
 camera: {width: 320, height: 240}
 # threshold: `stablegrasp calibrate-entropy --objects blocks --scenes 20` (alone 0.11-0.51, clutter 1.10-1.74 nats)
-entropy: {bins: 32, max_height_m: 0.10, threshold: 0.805}
+entropy: {bins: 32, max_height_m: 0.10, threshold: 1.096}  # just below the least cluttered scene (the first rule, mid-gap, gave 0.805)
 scene: {layout: clutter, min_objects: 8, max_objects: 10, spread_m: 0.10}

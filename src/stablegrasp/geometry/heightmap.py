@@ -76,6 +76,19 @@ def transform_points(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class SurfaceBounds:
+    """The work surface's extent in world x, y (metres): what lies outside it, such as a bin's walls,
+    is fixture, not scene, and stays out of the heightmap. Without it the action prior's "grasp the
+    highest" picks the top of the bin wall (10 cm, above every tooth) and every such grasp is refused."""
+
+    x: tuple[float, float]
+    y: tuple[float, float]
+
+    def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return (x >= self.x[0]) & (x <= self.x[1]) & (y >= self.y[0]) & (y <= self.y[1])
+
+
+@dataclass(frozen=True)
 class HeightmapGrid:
     """A square heightmap box of ``pixels x pixels`` cells centred on ``center`` (world x, y)."""
 
@@ -104,8 +117,9 @@ class HeightmapGrid:
         row = np.floor((np.asarray(y) - self.center[1]) / self.resolution + half).astype(int)
         return row, col
 
-    def from_world_points(self, points: np.ndarray, surface_z: float) -> np.ndarray:
-        """Max height above ``surface_z`` per cell of world points (M, 3); empty cells are 0."""
+    def from_world_points(self, points: np.ndarray, surface_z: float, surface: "SurfaceBounds | None" = None) -> np.ndarray:
+        """Max height above ``surface_z`` per cell of world points (M, 3); empty cells are 0.
+        Points outside ``surface`` (the work surface's extent, e.g. a bin's floor) are left out."""
         n = self.pixels
         heightmap = np.zeros((n, n), dtype=np.float32)
         if len(points) == 0:
@@ -113,6 +127,8 @@ class HeightmapGrid:
         row, col = self.world_to_pixel(points[:, 0], points[:, 1])
         height = points[:, 2] - surface_z
         keep = (row >= 0) & (row < n) & (col >= 0) & (col < n) & (height > 0)
+        if surface is not None:
+            keep &= surface.contains(points[:, 0], points[:, 1])
         flat = row[keep] * n + col[keep]
         np.maximum.at(heightmap.reshape(-1), flat, height[keep].astype(np.float32))
         return heightmap
@@ -124,10 +140,11 @@ def heightmap_from_depth(
     world_T_camera: np.ndarray,
     grid: HeightmapGrid,
     surface_z: float = 0.0,
+    surface: "SurfaceBounds | None" = None,
 ) -> np.ndarray:
     """The target-centred heightmap of one depth image (DESIGN.md, "Heightmap")."""
     points = transform_points(depth_to_points(depth, intrinsics), world_T_camera)
-    return grid.from_world_points(points, surface_z)
+    return grid.from_world_points(points, surface_z, surface)
 
 
 def yaw_of_rotation(k: int | np.ndarray, rotations: int) -> np.ndarray | float:

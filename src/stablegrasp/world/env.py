@@ -108,7 +108,8 @@ class GraspEnv(gym.Env):
             from stablegrasp.world.cell import wrist_intrinsics
 
             noisy = self.depth_noise(np.asarray(depth), self._noise_rng)
-            heightmap = heightmap_from_depth(noisy, wrist_intrinsics(self.cfg), world_T_camera, grid, self.sim.surface_z)
+            heightmap = heightmap_from_depth(noisy, wrist_intrinsics(self.cfg), world_T_camera, grid,
+                                             self.sim.surface_z, self.sim.surface_bounds)
         return np.asarray(heightmap, dtype=np.float32), grid
 
     def _obs(self) -> dict[str, np.ndarray]:

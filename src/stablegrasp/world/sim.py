@@ -50,6 +50,7 @@ class SimCell:
     def __init__(self, cfg: ObjectSetConfig, *, render_side: bool = False) -> None:
         self.cfg = cfg
         self.surface_z = cell.surface_z(cfg)
+        self.surface_bounds = cell.surface_bounds(cfg)
         self._render = render_side
         self._intrinsics = cell.wrist_intrinsics(cfg)
         self._scene: Scene | None = None
@@ -128,7 +129,7 @@ class SimCell:
         depth = self.camera.capture()
         pose = self.camera.pose()
         grid = HeightmapGrid(self.cfg.heightmap, (float(center_xy[0]), float(center_xy[1])))
-        heightmap = heightmap_from_depth(depth, self._intrinsics, pose, grid, self.surface_z)
+        heightmap = heightmap_from_depth(depth, self._intrinsics, pose, grid, self.surface_z, self.surface_bounds)
         return heightmap, depth, pose
 
     def view_joints(self, center_xy: tuple[float, float]) -> np.ndarray:
