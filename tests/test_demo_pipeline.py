@@ -34,3 +34,21 @@ def test_two_decisions_on_the_default_scene(tmp_path):
     recorder.save(tmp_path / "episode.gif")
     assert (tmp_path / "episode.gif").stat().st_size > 10_000
     assert len(recorder.frames) > 5 and np.ptp(np.stack(recorder.frames[:2]).astype(int)) > 0
+
+
+def test_the_demo_confirms_a_success_only_for_the_object_perception_chose():
+    from stablegrasp.cli.demo import _check_targets
+    from stablegrasp.interfaces import ObjectState
+    from stablegrasp.planning.task import TargetReport
+
+    def at(x, y):
+        pose = np.eye(4)
+        pose[:2, 3] = x, y
+        return pose
+
+    start = [ObjectState(0, "cap", at(0.0, 0.0)), ObjectState(1, "cap", at(0.05, 0.0))]
+    claimed = TargetReport(0, "cap", (0.002, 0.001), success=True)
+    (right,) = _check_targets([claimed], start, remaining={1})
+    (wrong,) = _check_targets([claimed], start, remaining={0})  # the other cap was placed
+    assert right["true_object"] == 0 and right["confirmed"] and right["distance_mm"] < 3
+    assert not wrong["confirmed"] and not wrong["placed"]

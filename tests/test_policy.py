@@ -8,7 +8,7 @@ from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import HeightmapGrid, yaw_of_rotation
 from stablegrasp.policy.agent import Agent, resolve_policy
 from stablegrasp.policy.network import RotatedQ, canvas_size
-from stablegrasp.policy.selection import GRASP, PUSH, SelectionRule, grasp_scores, select
+from stablegrasp.policy.selection import GRASP, PUSH, Decision, SelectionRule, grasp_scores, select
 
 R, N = 16, 40
 
@@ -154,3 +154,33 @@ def test_shipped_weights_load_for_their_set(name, method):
     agent = Agent.load(resolve_policy("pretrained", name, method), cfg)
     assert agent.method == method and agent.rule.entropy_gate == (method == "ours")
     assert agent.rule.threshold == cfg.entropy.threshold  # the calibrated threshold travels with the weights
+
+
+def test_repeat_guard_skips_what_changed_nothing_until_the_state_changes():
+    from stablegrasp.policy.repeat import RepeatGuard
+
+    guard = RepeatGuard(load_config("suspension").reward)
+    hm = np.zeros((8, 8), np.float32)
+    a, b = Decision(PUSH, 0, 1, 1, 0.0), Decision(PUSH, 3, 5, 5, 0.0)
+    assert guard.skip(None, hm) == []
+    guard.tried(None, hm, a, refused=False)
+    assert guard.skip(None, hm + 0.001) == [a]  # below the change detector: the same state
+    guard.tried(None, hm, b, refused=True)
+    moved = hm.copy()
+    moved[:5, :5] = 0.05  # 25 cells rose 5 cm: a new state
+    assert guard.skip(None, hm) == [a, b]
+    guard.tried(None, hm, a, refused=False)
+    assert guard.skip(None, moved) == []
+    guard.tried((0.0, 0.0), moved, b, refused=True)
+    assert guard.skip((0.1, 0.0), moved) == []  # another box is another state
+
+
+def test_excluded_actions_and_their_neighbours_are_not_chosen():
+    push_q = np.zeros((2, 6, 6), np.float32)
+    push_q[1, 2, 2], push_q[1, 3, 3], push_q[0, 5, 0] = 1.0, 0.9, 0.5
+    grasp_q = np.zeros_like(push_q)
+    hm = np.zeros((6, 6), np.float32)
+    first = select(push_q, grasp_q, hm, 9.0, rule())
+    assert (first.rotation, first.row, first.col) == (1, 2, 2)
+    second = select(push_q, grasp_q, hm, 9.0, rule(), excluded=[first])
+    assert (second.rotation, second.row, second.col) == (0, 5, 0)  # (1, 3, 3) is a neighbour of the first

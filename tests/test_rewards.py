@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from stablegrasp.config import RewardConfig
-from stablegrasp.learning.rewards import Outcome, heightmap_changed, make_reward, stability_reward
+from stablegrasp.geometry.heightmap import heightmap_changed
+from stablegrasp.learning.rewards import Outcome, make_reward, stability_reward
 
 CFG = RewardConfig()
 

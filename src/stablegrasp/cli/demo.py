@@ -17,6 +17,8 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
+
 from stablegrasp.errors import UserError
 
 
@@ -72,12 +74,14 @@ def run(args: argparse.Namespace) -> int:
             recorder.decision(panel)
 
     planner = TaskPlanner(cell, agent, cfg, on_decision=on_decision)
+    at_start = sim.objects()  # ground truth, kept aside to check the planner's claims afterwards
     if recorder:
         recorder.frame()
     reports = planner.run(target=args.target, max_targets=args.targets)
     if args.target is not None and not reports:
         raise UserError(f"--target {args.target}: perception found no such object in the scene")
     truth = {o.id: o.model.class_name for o in scene.objects}
+    checks = _check_targets(reports, at_start, {o.id for o in sim.objects()})
     records = [
         EpisodeRecord(seed=args.seed, success=r.success, actions=r.actions, pushes=r.pushes, grasps=r.grasps,
                       grasps_held_target=int(r.success))
@@ -93,7 +97,10 @@ def run(args: argparse.Namespace) -> int:
         "targets": [asdict(r) for r in reports],
         "ground_truth": {
             "held_objects": [{"id": i, "class_name": truth[i]} for i in cell.held_truth],
-            "note": "simulator only: the classes of the objects the grasps held, to check the planner's belief",
+            "targets": checks,
+            "confirmed_successes": sum(c["confirmed"] for c in checks),
+            "note": "simulator only, to check the planner's belief: the objects the grasps held; per target, the "
+                    "object nearest to where perception first put it, and whether that object was placed",
         },
         "planning_time_s": cell.planning_times_s,
         "wall_time_s": time.perf_counter() - started,
@@ -103,6 +110,21 @@ def run(args: argparse.Namespace) -> int:
     out_json = args.json or args.out / "summary.json"
     write_json(out_json, summary)
     done = sum(r.success for r in reports)
-    print(f"demo: {done}/{len(reports)} targets grasped and placed in {summary['wall_time_s']:.0f} s; "
+    print(f"demo: {done}/{len(reports)} targets grasped and placed ({summary['ground_truth']['confirmed_successes']} "
+          f"confirmed by the simulator) in {summary['wall_time_s']:.0f} s; "
           f"wrote {args.out}/decision_*.png" + (f", {args.out}/episode.gif" if recorder else "") + f", {out_json}")
     return 0
+
+
+def _check_targets(reports, at_start, remaining: set[int]) -> list[dict]:
+    """Per target report: the true object nearest to where perception put it, and whether the planner's
+    success is that object's (placed objects leave the scene, so it must be gone)."""
+    checks = []
+    for r in reports:
+        distance = [float(np.hypot(*(o.pose[:2, 3] - np.asarray(r.center_xy)))) for o in at_start]
+        nearest = at_start[int(np.argmin(distance))]
+        placed = nearest.id not in remaining
+        checks.append({"true_object": nearest.id, "class_name": nearest.class_name,
+                       "distance_mm": 1e3 * min(distance), "placed": placed,
+                       "confirmed": bool(r.success and placed and nearest.class_name == r.class_name)})
+    return checks

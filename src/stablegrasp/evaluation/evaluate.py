@@ -18,6 +18,7 @@ from stablegrasp.evaluation.metrics import EpisodeRecord, summarise
 from stablegrasp.learning.rewards import make_reward
 from stablegrasp.learning.trainer import TRAIN_SEED_BASE
 from stablegrasp.policy.agent import Agent
+from stablegrasp.policy.repeat import RepeatGuard
 from stablegrasp.policy.selection import GRASP
 from stablegrasp.world.env import GraspEnv, named_depth_noise
 from stablegrasp.world.objects.model import Scene
@@ -30,13 +31,17 @@ def make_eval_env(cfg: ObjectSetConfig, agent: Agent, depth_noise: str | None = 
 
 
 def run_episode(env: GraspEnv, agent: Agent, *, seed: int, scene: Scene | None = None) -> EpisodeRecord:
-    """One greedy episode: act until the target is held, lost, or the budget is spent."""
+    """One greedy episode: act until the target is held, lost, or the budget is spent; an action that
+    was refused or changed nothing is not repeated in the same state (:mod:`stablegrasp.policy.repeat`)."""
     obs, _ = env.reset(seed=seed, options={"phase": "clutter", "scene": scene})
     record = EpisodeRecord(seed=seed)
+    guard = RepeatGuard(agent.cfg.reward)
     done = False
     while not done:
-        action = agent.act(obs["heightmap"])
+        heightmap = obs["heightmap"]
+        action = agent.act(heightmap, excluded=guard.skip(None, heightmap))
         obs, _, terminated, truncated, info = env.step(action.as_env_action())
+        guard.tried(None, heightmap, action.decision, refused=not info["executed"])
         done = terminated or truncated
         record.actions += 1
         if action.decision.primitive == GRASP:

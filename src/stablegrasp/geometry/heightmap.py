@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stablegrasp.config import HeightmapConfig
+from stablegrasp.config import HeightmapConfig, RewardConfig
 
 
 @dataclass(frozen=True)
@@ -117,7 +117,7 @@ class HeightmapGrid:
         row = np.floor((np.asarray(y) - self.center[1]) / self.resolution + half).astype(int)
         return row, col
 
-    def from_world_points(self, points: np.ndarray, surface_z: float, surface: "SurfaceBounds | None" = None) -> np.ndarray:
+    def from_world_points(self, points: np.ndarray, surface_z: float, surface: SurfaceBounds | None = None) -> np.ndarray:
         """Max height above ``surface_z`` per cell of world points (M, 3); empty cells are 0.
         Points outside ``surface`` (the work surface's extent, e.g. a bin's floor) are left out."""
         n = self.pixels
@@ -140,11 +140,18 @@ def heightmap_from_depth(
     world_T_camera: np.ndarray,
     grid: HeightmapGrid,
     surface_z: float = 0.0,
-    surface: "SurfaceBounds | None" = None,
+    surface: SurfaceBounds | None = None,
 ) -> np.ndarray:
     """The target-centred heightmap of one depth image (DESIGN.md, "Heightmap")."""
     points = transform_points(depth_to_points(depth, intrinsics), world_T_camera)
     return grid.from_world_points(points, surface_z, surface)
+
+
+def heightmap_changed(before: np.ndarray, after: np.ndarray, cfg: RewardConfig) -> bool:
+    """VPG's change detector: more than ``cfg.change_min_pixels`` cells moved more than
+    ``cfg.change_threshold_m`` (the push reward of VPG, and "this action changed nothing")."""
+    moved = np.abs(np.asarray(after, dtype=float) - np.asarray(before, dtype=float)) > cfg.change_threshold_m
+    return int(moved.sum()) > cfg.change_min_pixels
 
 
 def yaw_of_rotation(k: int | np.ndarray, rotations: int) -> np.ndarray | float:

@@ -21,6 +21,7 @@ from typing import Callable
 import numpy as np
 
 from stablegrasp.config import RewardConfig
+from stablegrasp.geometry.heightmap import heightmap_changed
 
 
 @dataclass(frozen=True)
@@ -46,12 +47,6 @@ def stability_reward(drift_xy_m: np.ndarray, rotation_rad: float, cfg: RewardCon
     drift = float(np.hypot(*np.asarray(drift_xy_m, dtype=float))) / cfg.drift_unit_m
     turn = abs(float(rotation_rad)) / cfg.rotation_unit_rad
     return cfg.alpha / abs(1.0 + drift) + cfg.beta / abs(1.0 + turn)
-
-
-def heightmap_changed(before: np.ndarray, after: np.ndarray, cfg: RewardConfig) -> bool:
-    """VPG's change detector: more than ``change_min_pixels`` cells moved more than ``change_threshold_m``."""
-    moved = np.abs(np.asarray(after, dtype=float) - np.asarray(before, dtype=float)) > cfg.change_threshold_m
-    return int(moved.sum()) > cfg.change_min_pixels
 
 
 def ours_reward(cfg: RewardConfig, *, stability: bool = True) -> RewardFn:

@@ -7,8 +7,8 @@ it never reads ground truth. Per target, within the set's action budget:
    if the heightmap shows nothing where perception put the target, look again (side camera) and
    re-centre, at most ``MAX_RELOOKS`` times, without spending an action;
 2. the agent decides push or grasp (entropy gate) and where (Q maps, action prior), never repeating
-   an action that was refused or changed nothing in this same state (the greedy policy would repeat
-   it until the budget is spent: a push into the bin wall, a push that moves nothing);
+   an action that was refused or changed nothing in this same state
+   (:class:`~stablegrasp.policy.repeat.RepeatGuard`);
 3. execute the primitive at the pose :func:`~stablegrasp.policy.action.action_pose` gives;
 4. look again: after a grasp that holds something, the held object is placed in the drop zone and
    the target counts as grasped when it is gone from the work surface; otherwise the target's new
@@ -30,11 +30,11 @@ import numpy as np
 
 from stablegrasp.config import ObjectSetConfig
 from stablegrasp.geometry.heightmap import HeightmapGrid
-from stablegrasp.learning.rewards import heightmap_changed
 from stablegrasp.perception.detect import Detection
 from stablegrasp.perception.tracking import Tracker
 from stablegrasp.policy.action import action_pose
 from stablegrasp.policy.agent import Action, Agent
+from stablegrasp.policy.repeat import RepeatGuard
 from stablegrasp.policy.selection import GRASP, PRIMITIVE_NAMES, Decision, occupied_cells
 
 MAX_RELOOKS = 2
@@ -91,6 +91,7 @@ class StepRecord:
 class TargetReport:
     target_id: int
     class_name: str
+    center_xy: tuple[float, float]  # where perception put the target when it was chosen, world metres
     success: bool = False
     actions: int = 0
     pushes: int = 0
@@ -159,22 +160,17 @@ class TaskPlanner:
         return reports
 
     def pursue(self, target: Detection) -> TargetReport:
-        report = TargetReport(target.id, target.class_name)
+        report = TargetReport(target.id, target.class_name, target.center_xy)
         xy = target.center_xy
         self.log(f"target #{target.id} {target.class_name} at ({xy[0]:+.3f}, {xy[1]:+.3f})")
         relooks = 0
-        excluded: list[Decision] = []  # actions that changed nothing in the current state
-        last: tuple[tuple[float, float], np.ndarray, Decision, bool] | None = None  # box, heightmap, action, refused
+        guard = RepeatGuard(self.cfg.reward)
         while report.actions < self.cfg.action_budget:
             if (reason := self.cell.move_camera_above(xy)) is not None:
                 report.ended = f"cannot view the target: {reason}"
                 break
             heightmap = self.cell.capture(xy)
-            if last is not None and last[0] == xy and (
-                    last[3] or not heightmap_changed(last[1], heightmap, self.cfg.reward)):
-                excluded.append(last[2])
-            else:
-                excluded = []
+            excluded = guard.skip(xy, heightmap)
             if not self._shows_target(heightmap):
                 relooks += 1
                 seen = self._find(target.id)
@@ -187,7 +183,7 @@ class TaskPlanner:
             relooks = 0
             grid = HeightmapGrid(self.cfg.heightmap, xy)
             record, decision = self._act(heightmap, grid, report, excluded)
-            last = (xy, heightmap, decision, record.refused is not None)
+            guard.tried(xy, heightmap, decision, refused=record.refused is not None)
             if record.holding:
                 self.cell.place_held()
             seen = self._find(target.id)

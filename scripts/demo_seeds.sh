@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# The whole pipeline (perception -> task plan -> motion -> decisions) over demo seeds, one JSON each,
+# and their tally: scripts/demo_seeds.sh SET [FIRST] [LAST]  ->  benchmarks/demo/SET/{seed_S,summary}.json
+set -euo pipefail
+cd "$(dirname "$0")/.."
+set_name=$1; first=${2:-0}; last=${3:-19}
+out=benchmarks/demo/$set_name
+mkdir -p "$out"
+for s in $(seq "$first" "$last"); do
+  .venv/bin/stablegrasp demo --objects "$set_name" --seed "$s" --no-gif --out "runs/demo_seeds/$set_name/$s" \
+    --json "$out/seed_$s.json" > "runs/demo_seeds/$set_name.$s.log" 2>&1 || echo "seed $s: exit $?"
+done
+.venv/bin/python - "$out" <<'PY'
+import json, sys
+from pathlib import Path
+from stablegrasp.evaluation.metrics import wilson_interval
+from stablegrasp.storage import write_json
+out = Path(sys.argv[1])
+runs = sorted((json.loads(p.read_text()) for p in out.glob("seed_*.json")), key=lambda r: r["scene_seed"])
+# A success counts only when the simulator confirms it: the object perception chose was placed.
+ok = [r["scene_seed"] for r in runs if r["ground_truth"]["confirmed_successes"] > 0]
+low, high = wilson_interval(len(ok), len(runs))
+write_json(out / "summary.json", {"objects": out.name, "seeds": [r["scene_seed"] for r in runs],
+                                  "successes": len(ok), "successful_seeds": ok, "ci95": [low, high]})
+print(f"{out.name}: {len(ok)}/{len(runs)} targets grasped and placed (95% CI {100*low:.0f}-{100*high:.0f}%)")
+PY
