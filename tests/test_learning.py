@@ -96,6 +96,7 @@ def test_corrupt_or_mismatched_checkpoint_is_a_user_error(cfg, tmp_path):
 def test_first_difference_names_the_setting():
     assert first_difference({"a": {"b": 1}, "steps": 5}, {"a": {"b": 2}, "steps": 9}, ignore=("steps",)) == "a.b: 1 -> 2"
     assert first_difference({"x": [1, 2]}, {"x": (1, 2)}) is None
+    assert first_difference({"a": {"b": 1, "c": 3}}, {"a": {"b": 2, "c": 4}}, ignore=("a.b",)) == "a.c: 3 -> 4"
 
 
 def test_train_command_refuses_bad_input(tmp_path, capsys):

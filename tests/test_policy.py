@@ -153,7 +153,8 @@ def test_shipped_weights_load_for_their_set(name, method):
     cfg = load_config(name)
     agent = Agent.load(resolve_policy("pretrained", name, method), cfg)
     assert agent.method == method and agent.rule.entropy_gate == (method == "ours")
-    assert agent.rule.threshold == cfg.entropy.threshold  # the calibrated threshold travels with the weights
+    if agent.rule.entropy_gate:  # the calibrated threshold travels with the weights that use it
+        assert agent.rule.threshold == cfg.entropy.threshold
 
 
 def test_repeat_guard_skips_what_changed_nothing_until_the_state_changes():

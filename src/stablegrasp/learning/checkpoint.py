@@ -33,8 +33,9 @@ def save_checkpoint(path: Path, state: dict[str, Any], settings: dict[str, Any])
     atomic_torch_save({"format": CHECKPOINT_FORMAT, "settings": settings, "state": state}, path)
 
 
-def load_checkpoint(path: Path, settings: dict[str, Any]) -> dict[str, Any]:
-    """The saved state, after checking that the checkpoint is whole and made with the same settings."""
+def load_checkpoint(path: Path, settings: dict[str, Any], unused: tuple[str, ...] = ()) -> dict[str, Any]:
+    """The saved state, after checking that the checkpoint is whole and made with the same settings
+    (but for ``unused`` ones, dotted names of settings the run does not read)."""
     if not path.is_file():
         raise UserError(f"--resume: no checkpoint at {path}")
     try:
@@ -43,22 +44,23 @@ def load_checkpoint(path: Path, settings: dict[str, Any]) -> dict[str, Any]:
         raise UserError(f"{path}: checkpoint is corrupt or unreadable ({type(exc).__name__})") from None
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT or "state" not in data:
         raise UserError(f"{path}: not a stablegrasp checkpoint (expected format {CHECKPOINT_FORMAT})")
-    difference = first_difference(data.get("settings", {}), settings, ignore=RESUMABLE_CHANGES)
+    difference = first_difference(data.get("settings", {}), settings, ignore=RESUMABLE_CHANGES + unused)
     if difference:
         raise UserError(f"{path}: checkpoint was made with different settings ({difference}); resume with the same ones")
     return data["state"]
 
 
 def first_difference(saved: Any, current: Any, *, ignore: tuple[str, ...] = (), where: str = "") -> str | None:
-    """'key: saved -> current' for the first differing setting (nested dicts by dotted key), or None."""
+    """'key: saved -> current' for the first differing setting (nested dicts by dotted key), or None;
+    ``ignore``: dotted keys left out."""
     if isinstance(saved, dict) and isinstance(current, dict):
         for key in sorted(set(saved) | set(current)):
-            if key in ignore:
-                continue
             name = f"{where}.{key}" if where else str(key)
+            if name in ignore:
+                continue
             if key not in saved or key not in current:
                 return f"{name}: {'missing' if key not in saved else saved[key]!r} -> {current.get(key, 'missing')!r}"
-            found = first_difference(saved[key], current[key], where=name)
+            found = first_difference(saved[key], current[key], ignore=ignore, where=name)
             if found:
                 return found
         return None

@@ -325,7 +325,10 @@ class Trainer:
 
     def restore(self) -> None:
         """Continue from RUN_DIR/checkpoint.pt; the action log is cut back to the checkpoint's step."""
-        state = load_checkpoint(self.out / "checkpoint.pt", self.resolved)
+        # Without the gate the entropy threshold plays no part (VPG, --no-entropy-gate): a recalibrated
+        # threshold must not stop such a run from resuming.
+        unused = () if self.settings.entropy_gate else ("config.entropy.threshold",)
+        state = load_checkpoint(self.out / "checkpoint.pt", self.resolved, unused)
         self.agent.nets.load_state_dict(state["nets"])
         self.optimiser.load_state_dict(state["optimiser"])
         self.replay.load_state_dict(state["replay"])
