@@ -178,10 +178,11 @@ def test_repeat_guard_skips_what_changed_nothing_until_the_state_changes():
 
 def test_excluded_actions_and_their_neighbours_are_not_chosen():
     push_q = np.zeros((2, 6, 6), np.float32)
-    push_q[1, 2, 2], push_q[1, 3, 3], push_q[0, 5, 0] = 1.0, 0.9, 0.5
+    push_q[1, 2, 2], push_q[1, 3, 3], push_q[0, 2, 2], push_q[0, 5, 0] = 1.0, 0.9, 0.8, 0.5
     grasp_q = np.zeros_like(push_q)
     hm = np.zeros((6, 6), np.float32)
     first = select(push_q, grasp_q, hm, 9.0, rule())
     assert (first.rotation, first.row, first.col) == (1, 2, 2)
     second = select(push_q, grasp_q, hm, 9.0, rule(), excluded=[first])
-    assert (second.rotation, second.row, second.col) == (0, 5, 0)  # (1, 3, 3) is a neighbour of the first
+    # (1, 3, 3) is a neighbour of the first, (0, 2, 2) the same place at another rotation
+    assert (second.rotation, second.row, second.col) == (0, 5, 0)

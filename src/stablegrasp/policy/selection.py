@@ -23,9 +23,12 @@ prior (then a grasp is the plain argmax of Q) off one at a time.
 
 Arrays: Q maps are (R, N, N) indexed [rotation k, row, col]; the heightmap is (N, N).
 
-``excluded``: actions a caller rules out (the task planner's actions that were refused or changed
-nothing in this very state): each removes its rotation's pixels within ``EXCLUDE_RADIUS_PX``, so the
-greedy policy moves on instead of repeating itself until the budget is spent.
+``excluded``: actions a caller rules out (those that were refused or changed nothing in this very
+state, :mod:`stablegrasp.policy.repeat`): each removes its primitive's pixels within
+``EXCLUDE_RADIUS_PX`` at every rotation, so the greedy policy moves on to another place instead of
+repeating itself until the budget is spent. Every rotation, because the Q maps of neighbouring
+rotations peak at the same place: excluding one rotation at a time, a push that touched nothing
+(over a part, in the air) was tried again at eight other yaws on the same spot.
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ import numpy as np
 GRASP, PUSH = 0, 1
 OCCUPIED_M = 0.002  # metres: AP's "s > 0" (see the module docstring)
 PRIMITIVE_NAMES = ("grasp", "push")
-EXCLUDE_RADIUS_PX = 1  # an excluded action also rules out its 8 neighbours (same rotation)
+EXCLUDE_RADIUS_PX = 1  # an excluded action also rules out its 8 neighbouring pixels
 
 
 @dataclass(frozen=True)
@@ -104,7 +107,8 @@ def choose_primitive(
 
 
 def _without(scores: np.ndarray, primitive: int, excluded: Sequence[Decision]) -> np.ndarray:
-    """``scores`` with the excluded actions of ``primitive`` (and their neighbours) at -inf."""
+    """``scores`` with the excluded actions' places of ``primitive`` (and their neighbours) at -inf, at
+    every rotation."""
     mine = [d for d in excluded if d.primitive == primitive]
     if not mine:
         return scores
@@ -112,7 +116,7 @@ def _without(scores: np.ndarray, primitive: int, excluded: Sequence[Decision]) -
     n = scores.shape[-1]
     r = EXCLUDE_RADIUS_PX
     for d in mine:
-        scores[d.rotation, max(0, d.row - r):min(n, d.row + r + 1), max(0, d.col - r):min(n, d.col + r + 1)] = -np.inf
+        scores[:, max(0, d.row - r):min(n, d.row + r + 1), max(0, d.col - r):min(n, d.col + r + 1)] = -np.inf
     return scores
 
 
