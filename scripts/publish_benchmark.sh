@@ -11,7 +11,7 @@ for dir in runs/benchmark/*/*/; do
     *) cp "$dir/weights.pt" "benchmarks/training/$set_name/$variant/weights.pt" ;;
   esac
   cp "$dir/evaluation.json" "$dir/settings.json" "$dir/learning_curves.png" "benchmarks/training/$set_name/$variant/"
-  gzip -c "$dir/actions.jsonl" > "benchmarks/training/$set_name/$variant/actions.jsonl.gz"
+  gzip -nc "$dir/actions.jsonl" > "benchmarks/training/$set_name/$variant/actions.jsonl.gz"
 done
 for f in runs/benchmark/*/results.json runs/benchmark/*/learning_curves.png; do
   s=$(basename "$(dirname "$f")"); mkdir -p "benchmarks/training/$s"; cp "$f" "benchmarks/training/$s/"
