@@ -51,4 +51,7 @@ def test_the_demo_confirms_a_success_only_for_the_object_perception_chose():
     (right,) = _check_targets([claimed], start, remaining={1})
     (wrong,) = _check_targets([claimed], start, remaining={0})  # the other cap was placed
     assert right["true_object"] == 0 and right["confirmed"] and right["distance_mm"] < 3
+    assert right["class_right"]
     assert not wrong["confirmed"] and not wrong["placed"]
+    (renamed,) = _check_targets([TargetReport(0, "spring", (0.0, 0.0), success=True)], start, remaining={1})
+    assert renamed["confirmed"] and not renamed["class_right"]  # the right object, named wrongly

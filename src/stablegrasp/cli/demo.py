@@ -117,8 +117,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _check_targets(reports, at_start, remaining: set[int]) -> list[dict]:
-    """Per target report: the true object nearest to where perception put it, and whether the planner's
-    success is that object's (placed objects leave the scene, so it must be gone)."""
+    """Per target report: the true object nearest to where perception put it, whether the planner's
+    success is that object's (placed objects leave the scene, so it must be gone) and whether
+    perception named its class right."""
     checks = []
     for r in reports:
         distance = [float(np.hypot(*(o.pose[:2, 3] - np.asarray(r.center_xy)))) for o in at_start]
@@ -126,5 +127,6 @@ def _check_targets(reports, at_start, remaining: set[int]) -> list[dict]:
         placed = nearest.id not in remaining
         checks.append({"true_object": nearest.id, "class_name": nearest.class_name,
                        "distance_mm": 1e3 * min(distance), "placed": placed,
-                       "confirmed": bool(r.success and placed and nearest.class_name == r.class_name)})
+                       "class_right": nearest.class_name == r.class_name,
+                       "confirmed": bool(r.success and placed)})
     return checks

@@ -9,8 +9,8 @@ see :mod:`stablegrasp.policy.selection`).
 
 Evaluation and the task planner use it for every method alike. Training does not: there, ε-greedy
 exploration varies the action and the zero reward of an action that changed nothing teaches the
-networks. Measured on suspension (ours, 1000 training actions): 23 of 60 evaluation episodes failed
-without it, almost all by pushing ten times; with it 12 of those 23 succeeded.
+networks. Found in the first benchmark's failed episodes: nearly all were ten pushes, most of them
+the same push again on an unchanged heightmap (README, "What these numbers say").
 """
 
 from __future__ import annotations
