@@ -126,3 +126,44 @@ def test_an_action_that_changed_the_state_may_be_chosen_again():
     p.agent.act = lambda hm, **kw: excluded.append(len(kw["excluded"])) or act(hm, **kw)
     (report,) = p.run()
     assert report.actions == CFG.action_budget and excluded == [0] * CFG.action_budget
+
+
+def _fixed_grasps(p, pixel):
+    """Make the planner's agent grasp at one heightmap pixel every time."""
+    from stablegrasp.policy.agent import Action
+    from stablegrasp.policy.selection import GRASP, Decision
+
+    decision = Decision(GRASP, 0, *pixel, 0.5)
+    p.agent.act = lambda hm, **kw: Action(decision, decision, 0.0, explored=False)
+
+
+def test_a_neighbour_held_while_the_target_is_unseen_is_not_the_target():
+    n = CFG.heightmap.pixels
+    cell = ScriptedCell(SCENE, script=[2])  # the grasp lifts the shaft, a neighbour
+    base = cell.capture
+
+    def capture(xy):  # the target at the centre, and a neighbour in a corner
+        hm = base(xy)
+        hm[2:6, 2:6] = 0.02
+        return hm
+
+    cell.capture = capture
+    cell.look = lambda: [Detection(i, c, xy, 100, 1e-3, 0.0) for i, (c, xy) in cell.objects.items() if i != 1]
+    p = planner(cell)
+    first = p.tracker.update([Detection(i, c, xy, 100, 1e-3, 0.0) for i, (c, xy) in cell.objects.items()])
+    _fixed_grasps(p, (3, 3))  # on the neighbour
+    report = p.pursue(next(d for d in first if d.class_name == "spring"))
+    assert not report.success and report.placed_neighbours == 1
+    assert report.actions == CFG.action_budget  # it went on at the target's last place
+    _fixed_grasps(p, (n // 2, n // 2))  # on the target: now a success
+    cell.script = [1]
+    assert p.pursue(next(d for d in first if d.class_name == "spring")).success
+
+
+def test_a_target_neither_camera_sees_ends_the_attempt():
+    cell = ScriptedCell(SCENE, script=[])
+    p = planner(cell)
+    (target,) = [d for d in p.look() if d.class_name == "spring"]
+    cell.objects.pop(1)  # gone (knocked out of reach) without a grasp
+    report = p.pursue(target)
+    assert not report.success and "disagree" in report.ended

@@ -11,8 +11,10 @@ it never reads ground truth. Per target, within the set's action budget:
    (:class:`~stablegrasp.policy.repeat.RepeatGuard`);
 3. execute the primitive at the pose :func:`~stablegrasp.policy.action.action_pose` gives;
 4. look again: after a grasp that holds something, the held object is placed in the drop zone and
-   the target counts as grasped when it is gone from the work surface; otherwise the target's new
-   centre comes from the side camera (tracked ids), and a target no longer seen ends the attempt.
+   the target counts as grasped when the grasp was on the target's region of the heightmap and the
+   target is gone from the work surface; otherwise the target's new centre comes from the side
+   camera (tracked ids). A target the side camera no longer sees is looked for at its last place,
+   and the attempt ends when the heightmap shows nothing there either.
    The heightmap box follows the target only when it moved more than ``RECENTRE_M``: perception's
    centre wobbles by a millimetre or two, and a box that stays put lets "nothing changed" be read
    off two heightmaps.
@@ -26,6 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Callable, Protocol, Sequence
 
+import cv2
 import numpy as np
 
 from stablegrasp.config import ObjectSetConfig
@@ -39,6 +42,7 @@ from stablegrasp.policy.selection import GRASP, PRIMITIVE_NAMES, Decision, occup
 
 MAX_RELOOKS = 2
 RECENTRE_M = 0.01
+ON_TARGET_GAP_PX = 2
 CENTRE_WINDOW_M = 0.02  # half-side of the window around the target centre that must show it
 
 
@@ -188,7 +192,7 @@ class TaskPlanner:
                 self.cell.place_held()
             seen = self._find(target.id)
             if record.holding:
-                if seen is None:
+                if seen is None and self._on_target(heightmap, *record.pixel):
                     report.success = True
                     report.ended = "grasped and placed in the drop zone"
                     self.log(f"  held the target: placed it in the drop zone after {report.actions} actions")
@@ -196,9 +200,10 @@ class TaskPlanner:
                 report.placed_neighbours += 1
                 self.log("  held a neighbour: placed it aside")
             if seen is None:
-                report.ended = "target no longer seen on the work surface"
-                break
-            if np.hypot(seen[0] - xy[0], seen[1] - xy[1]) > RECENTRE_M:
+                # Perception misses objects (a tooth under others, a renamed class): look at the
+                # target's last place; the heightmap check above ends the attempt if nothing is there.
+                self.log("  the side camera no longer sees the target: looking at its last place")
+            elif np.hypot(seen[0] - xy[0], seen[1] - xy[1]) > RECENTRE_M:
                 xy = seen
         else:
             report.ended = f"action budget of {self.cfg.action_budget} spent"
@@ -212,6 +217,15 @@ class TaskPlanner:
 
     def _shows_target(self, heightmap: np.ndarray) -> bool:
         return bool(occupied_cells(self._centre(heightmap)).any())
+
+    def _on_target(self, heightmap: np.ndarray, row: int, col: int) -> bool:
+        """Whether a grasp at (row, col) was on the target: on the occupied region (closed over
+        ON_TARGET_GAP_PX) that covers the heightmap's centre. Parts that touch the target are one
+        region with it, so this rules out only grasps clearly on a neighbour: a held neighbour
+        must not count as the target just because perception lost sight of the target."""
+        occupied = cv2.dilate(occupied_cells(heightmap).astype(np.uint8), np.ones((2 * ON_TARGET_GAP_PX + 1,) * 2, np.uint8))
+        _, labels = cv2.connectedComponents(occupied)
+        return int(labels[row, col]) in set(np.unique(self._centre(labels)).tolist()) - {0}
 
     def _find(self, target_id: int) -> tuple[float, float] | None:
         for d in self.look():
