@@ -67,6 +67,7 @@ def test_run_without_devices_one_line_exit_2(tmp_path, capsys):
         ({"robot": {"ip": "1.2.3.4"}, "gripper": {"force": 300}}, "gripper.force must be in 0..255"),
         ({"robot": {"ip": "1.2.3.4", "speed": 1}}, "unknown setting 'speed'"),
         ({"robot": {}}, "robot.ip is required"),
+        ({"robot": {"ip": "1.2.3.4"}, "surface_xy_m": [0.1, -0.1, -0.1, 0.1]}, "surface_xy_m must be"),
     ],
 )
 def test_cell_settings_errors_name_file_and_key(tmp_path, sections, message):
@@ -82,6 +83,7 @@ def test_example_cell_config_loads():
 
     cfg = load_cell_config(Path(__file__).parent.parent / "docs" / "cell.example.yaml")
     assert cfg.robot.model in ("ur5", "ur5e") and cfg.gripper_host == cfg.robot.ip
+    assert cfg.surface_bounds is None  # a table
 
 
 def test_calibrate_from_recorded_views(tmp_path, capsys):

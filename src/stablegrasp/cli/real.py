@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 
 from stablegrasp.errors import UserError
+from stablegrasp.hardware.cell_config import CellConfig
 from stablegrasp.storage import write_json
 
 # Camera pose when capturing: OpenCV axes with the optical axis straight down, image x along world x.
@@ -72,11 +73,11 @@ def _heightmap_png(path: Path, heightmap: np.ndarray, max_height_m: float) -> No
     cv2.imwrite(str(path), image)
 
 
-def _capture_heightmap(camera, grid, surface_z: float) -> np.ndarray:
+def _capture_heightmap(camera, grid, cfg: CellConfig) -> np.ndarray:
     from stablegrasp.geometry.heightmap import heightmap_from_depth
 
     depth = camera.capture()
-    return heightmap_from_depth(depth, camera.intrinsics, camera.pose(), grid, surface_z)
+    return heightmap_from_depth(depth, camera.intrinsics, camera.pose(), grid, cfg.surface_z_m, cfg.surface_bounds)
 
 
 @_hardware_errors_are_user_errors
@@ -116,7 +117,7 @@ def run_check(args: argparse.Namespace) -> int:
         grid = HeightmapGrid(objects.heightmap, centre)
         from stablegrasp.geometry.heightmap import heightmap_from_depth
 
-        hm = heightmap_from_depth(depth, cell.camera.intrinsics, pose, grid, cfg.surface_z_m)
+        hm = heightmap_from_depth(depth, cell.camera.intrinsics, pose, grid, cfg.surface_z_m, cfg.surface_bounds)
         _heightmap_png(args.out / "heightmap.png", hm, objects.entropy.max_height_m)
         print(f"heightmap: centred at {np.round(centre, 3).tolist()} m, max {hm.max() * 1000:.1f} mm, "
               f"{(hm > 0).mean() * 100:.1f}% occupied -> {args.out / 'heightmap.png'}")
@@ -206,7 +207,7 @@ def run_demo(args: argparse.Namespace) -> int:
         for step in range(budget):
             arm.move_joints(_view_joints(arm, cfg, objects, flange_T_camera, centre)[None])
             # A dry run captures from where the arm really is (it never moved): start it at the view pose.
-            hm = _capture_heightmap(cell.camera, grid, cfg.surface_z_m)
+            hm = _capture_heightmap(cell.camera, grid, cfg)
             action = agent.act(hm)
             d = action.decision
             x, y, z, yaw = action_pose(d.primitive, d.rotation, d.row, d.col, hm, grid, agent.rotations,

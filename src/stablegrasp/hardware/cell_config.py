@@ -20,6 +20,7 @@ from scipy.spatial.transform import Rotation
 
 from stablegrasp.config import OBJECT_SETS, _build
 from stablegrasp.errors import UserError
+from stablegrasp.geometry.heightmap import SurfaceBounds
 
 _UR_JOINT_RANGE = 2 * math.tau  # UR5/UR5e joints turn at most +-2 turns
 
@@ -192,6 +193,9 @@ class CellConfig:
     objects: str = "suspension"  # object set whose heightmap, entropy and primitive settings apply
     hand_eye_file: str = "hand_eye.yaml"  # written by `stablegrasp real calibrate`
     surface_z_m: float = 0.0  # world height the heightmap measures from (table top; bin floor for bins)
+    # [x_min, x_max, y_min, y_max] metres: the work surface, e.g. a bin's floor inside its walls; only
+    # points over it enter heightmaps (the walls are fixture). Empty: no limit (a table).
+    surface_xy_m: tuple[float, ...] = ()
     robot: RobotSettings = field(default_factory=RobotSettings)
     gripper: GripperSettings = field(default_factory=GripperSettings)
     camera: CameraSettings = field(default_factory=CameraSettings)
@@ -203,10 +207,18 @@ class CellConfig:
             raise UserError(f"objects must be one of {', '.join(OBJECT_SETS)}, not {self.objects!r}")
         if not self.robot.ip:
             raise UserError("robot.ip is required")
+        xy = self.surface_xy_m
+        if xy and (len(xy) != 4 or xy[0] >= xy[1] or xy[2] >= xy[3]):
+            raise UserError(f"surface_xy_m must be [x_min, x_max, y_min, y_max] with min < max, not {list(xy)}")
         for f in fields(self):
             value = getattr(self, f.name)
             if hasattr(value, "validate"):
                 value.validate()
+
+    @property
+    def surface_bounds(self) -> SurfaceBounds | None:
+        xy = self.surface_xy_m
+        return SurfaceBounds((xy[0], xy[1]), (xy[2], xy[3])) if xy else None
 
     @property
     def gripper_host(self) -> str:
