@@ -51,7 +51,11 @@ def test_plans_around_the_pillar_and_rechecks_finely(cell):
     assert path is not None and len(path.waypoints) > 2
     np.testing.assert_allclose(path.waypoints[0], start)
     np.testing.assert_allclose(path.waypoints[-1], goal)
-    assert checker.path_valid(path.waypoints, RECHECK_STEP / 2)
+    # The guarantee: checked with 5 mm padding at RECHECK_STEP (a link 0.8 m out moves 4 mm between
+    # checks), the path is collision-free at any finer resolution without padding. (At half the step
+    # *with* padding it may graze the margin: that is not a collision.)
+    bare = CollisionChecker(cell.model, cell.data, padding=0.0)
+    assert bare.path_valid(path.waypoints, RECHECK_STEP / 4)
     traj = path.trajectory
     np.testing.assert_allclose(traj.positions[-1], goal, atol=1e-9)
     limits = JointLimits.ur5e()
