@@ -13,17 +13,18 @@ done
 .venv/bin/python - "$out" <<'PY'
 import json, sys
 from pathlib import Path
-from stablegrasp.evaluation.metrics import wilson_interval
+from stablegrasp.evaluation.metrics import rate
 from stablegrasp.storage import write_json
 out = Path(sys.argv[1])
 runs = sorted((json.loads(p.read_text()) for p in out.glob("seed_*.json")), key=lambda r: r["scene_seed"])
 # A success counts only when the simulator confirms it: the object perception chose was placed.
 ok = [r["scene_seed"] for r in runs if r["ground_truth"]["confirmed_successes"] > 0]
 claimed = [r["scene_seed"] for r in runs if any(t["success"] for t in r["targets"])]
-low, high = wilson_interval(len(ok), len(runs))
+success = rate(len(ok), len(runs))
 write_json(out / "summary.json", {"objects": out.name, "seeds": [r["scene_seed"] for r in runs],
-                                  "successes": len(ok), "successful_seeds": ok, "ci95": [low, high],
+                                  "target_success_rate": success, "successful_seeds": ok,
                                   "claimed_by_the_planner": claimed})
+low, high = success["ci95"]
 print(f"{out.name}: {len(ok)}/{len(runs)} targets grasped and placed (95% CI {100*low:.0f}-{100*high:.0f}%), "
       f"confirmed by the simulator; the planner claimed {len(claimed)}")
 PY
