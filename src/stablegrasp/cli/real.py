@@ -73,10 +73,10 @@ def _heightmap_png(path: Path, heightmap: np.ndarray, max_height_m: float) -> No
     cv2.imwrite(str(path), image)
 
 
-def _capture_heightmap(camera, grid, cfg: CellConfig) -> np.ndarray:
+def _heightmap(depth: np.ndarray, camera, grid, cfg: CellConfig) -> np.ndarray:
+    """The heightmap of a depth image the camera took where it is now, over the cell's work surface."""
     from stablegrasp.geometry.heightmap import heightmap_from_depth
 
-    depth = camera.capture()
     return heightmap_from_depth(depth, camera.intrinsics, camera.pose(), grid, cfg.surface_z_m, cfg.surface_bounds)
 
 
@@ -115,9 +115,7 @@ def run_check(args: argparse.Namespace) -> int:
         t = (cfg.surface_z_m - pose[2, 3]) / pose[2, 2] if abs(pose[2, 2]) > 1e-6 else 0.0
         centre = (float(pose[0, 3] + t * pose[0, 2]), float(pose[1, 3] + t * pose[1, 2]))
         grid = HeightmapGrid(objects.heightmap, centre)
-        from stablegrasp.geometry.heightmap import heightmap_from_depth
-
-        hm = heightmap_from_depth(depth, cell.camera.intrinsics, pose, grid, cfg.surface_z_m, cfg.surface_bounds)
+        hm = _heightmap(depth, cell.camera, grid, cfg)
         _heightmap_png(args.out / "heightmap.png", hm, objects.entropy.max_height_m)
         print(f"heightmap: centred at {np.round(centre, 3).tolist()} m, max {hm.max() * 1000:.1f} mm, "
               f"{(hm > 0).mean() * 100:.1f}% occupied -> {args.out / 'heightmap.png'}")
@@ -207,7 +205,7 @@ def run_demo(args: argparse.Namespace) -> int:
         for step in range(budget):
             arm.move_joints(_view_joints(arm, cfg, objects, flange_T_camera, centre)[None])
             # A dry run captures from where the arm really is (it never moved): start it at the view pose.
-            hm = _capture_heightmap(cell.camera, grid, cfg)
+            hm = _heightmap(cell.camera.capture(), cell.camera, grid, cfg)
             action = agent.act(hm)
             d = action.decision
             x, y, z, yaw = action_pose(d.primitive, d.rotation, d.row, d.col, hm, grid, agent.rotations,
