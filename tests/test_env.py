@@ -201,3 +201,22 @@ def test_a_target_knocked_out_of_the_cameras_reach_fails_the_episode(cfg):
     _, reward, terminated, truncated, info = env.step((PUSH, 0, 5, 5))
     assert terminated and not truncated and not info["success"]
     assert "wrist camera" in info["lost"] and reward == 0.0
+
+
+@pytest.mark.parametrize("executed, held, detected, expected", [
+    (False, None, None, "refused"), (True, 0, True, "held_target"), (True, 3, True, "held_neighbour"),
+    (True, None, False, "closed_on_nothing"), (True, None, True, "dropped"), (True, None, None, "closed_on_nothing"),
+])
+def test_grasp_outcomes_name_every_way_a_grasp_ends(executed, held, detected, expected):
+    from stablegrasp.world.env import grasp_outcome
+
+    assert grasp_outcome(executed, held, 0, detected) == expected
+
+
+def test_a_table_leaves_every_action_feasible_and_a_grasp_reports_its_outcome(cfg):
+    env = make_env(cfg)
+    env.reset(seed=0)
+    assert env.action_mask() is None
+    n = cfg.heightmap.pixels
+    _, _, _, _, info = env.step((GRASP, 0, n // 2, n // 2))
+    assert info["grasp_outcome"] == "held_target"

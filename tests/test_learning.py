@@ -104,3 +104,77 @@ def test_train_command_refuses_bad_input(tmp_path, capsys):
     assert "ablation" in capsys.readouterr().err
     assert main(["train", "--objects", "suspension", "--method", "ours", "--resume", "--out", str(tmp_path)]) == 2
     assert "no checkpoint" in capsys.readouterr().err
+
+
+def _log(run_dir):
+    return [json.loads(line) for line in (run_dir / "actions.jsonl").read_text().splitlines()]
+
+
+def test_an_action_that_changed_nothing_has_no_future(cfg, tmp_path):
+    """VPG's label rule, for every method: a refused action's label is its reward (0), not γ V(s)."""
+    for method in ("ours", "vpg"):
+        out = tmp_path / method
+        t = Trainer(cfg, TrainSettings(method=method, steps=6, seed=2), out, make_env=lambda c, r: make_env(c, r, refuse=True))
+        t.run(progress=False)
+        lines = _log(out)
+        assert all(line["refused"] for line in lines)
+        assert all(line["label"] == line["reward"] == 0.0 for line in lines)
+
+
+def test_vpg_bootstraps_after_a_held_target_and_ours_does_not(cfg, tmp_path):
+    from test_env import FakeGrasp
+
+    def always_holds(c, r):
+        env = make_env(c, r)
+        env.sim.grasp = lambda x, y, z, yaw: FakeGrasp(True, None, 0, np.zeros(2), 0.0)
+        return env
+
+    labels = {}
+    for method in ("ours", "vpg"):
+        t = Trainer(cfg, TrainSettings(method=method, steps=30, seed=2), tmp_path / method, make_env=always_holds)
+        t.run(progress=False)
+        held = [line for line in _log(tmp_path / method) if line["target_held"]]
+        assert held, f"{method}: no grasp in 30 actions"
+        labels[method] = [line["label"] - line["reward"] for line in held]
+    assert all(v == 0.0 for v in labels["ours"])
+    assert any(v != 0.0 for v in labels["vpg"])  # r + γ V(s') with s' the heightmap left behind
+
+
+def test_vpg_explores_the_primitive_and_exploits_the_pixel(cfg):
+    from stablegrasp.policy.agent import Agent
+    from stablegrasp.policy.selection import best_pixel
+
+    agent = Agent(cfg, "vpg", seed=3)
+    n = cfg.heightmap.pixels
+    hm = np.zeros((n, n), np.float32)
+    hm[30:40, 30:40] = 0.03
+    push_q, grasp_q = agent.q_maps(hm)
+    for _ in range(10):
+        a = agent.act(hm, epsilon=1.0)
+        assert a.explored
+        d = best_pixel(a.decision.primitive, push_q, grasp_q, hm, agent.rule)
+        assert (a.decision.rotation, a.decision.row, a.decision.col) == (d.rotation, d.row, d.col)
+
+
+def test_outcome_summary_of_a_log_splits_greedy_grasps_and_old_lines():
+    from stablegrasp.learning.outcomes import summarise_log
+
+    def line(outcome, pixel, explored=False, **kw):
+        base = {"phase": 2, "primitive": "grasp", "pixel": pixel, "q": 0.5, "explored": explored,
+                "refused": None, "target_held": False, "held_id": None, "grasp_outcome": outcome}
+        return {**base, **kw}
+
+    lines = [
+        line("held_target", [2, 2]),
+        line("closed_on_nothing", [0, 0], explored=True),
+        line(None, [2, 2], refused="path would hit the table or bin (tool at [0, 0, 0])"),  # an old line
+        {"phase": 2, "primitive": "push", "pixel": [1, 1], "q": 0.1, "explored": False},
+        {"phase": 1, "primitive": "grasp", "pixel": [2, 2], "q": 0.9, "explored": False, "grasp_outcome": "held_target"},
+    ]
+    s = summarise_log(lines, pixels=5, last=10)
+    assert s["grasps"] == 3
+    assert set(s["outcomes"]) == {"held_target", "closed_on_nothing", "refused"}
+    assert "closed_on_nothing" not in s["greedy_outcomes"]
+    assert s["outcomes"]["closed_on_nothing"]["median_distance_px"] == pytest.approx(2.8, abs=0.05)
+    assert s["refusals"] == {"path would hit the table or bin": 1}
+    assert s["push_share"] == pytest.approx(0.25)

@@ -24,15 +24,17 @@ def maps(seed=0):
     return rng.uniform(0, 0.5, (R, N, N)).astype(np.float32), rng.uniform(0, 0.5, (R, N, N)).astype(np.float32)
 
 
-def test_prior_is_q_times_occupancy_plus_normalised_height():
+def test_prior_is_q_times_occupancy_plus_height_in_its_unit():
     q = np.full((R, N, N), 0.3, np.float32)
     hm = np.full((N, N), 1e-8, np.float32)  # the bare table as the rangefinder sees it
     hm[5, 6] = 0.05
-    hm[7, 8] = 0.25  # above max_height_m: the height term saturates at 1
-    scores = grasp_scores(q, hm, rule())
-    assert scores[0, 0, 0] == pytest.approx(1e-7)  # empty cell: Q * 0 + s~
-    assert scores[3, 5, 6] == pytest.approx(0.3 + 0.5)
-    assert scores[3, 7, 8] == pytest.approx(0.3 + 1.0)
+    hm[7, 8] = 0.25  # above max_height_m: the height term saturates there
+    scores = grasp_scores(q, hm, rule())  # metres, the paper's literal eq. 5
+    assert scores[0, 0, 0] == pytest.approx(1e-8)  # empty cell: Q * 0 + s
+    assert scores[3, 5, 6] == pytest.approx(0.3 + 0.05)
+    assert scores[3, 7, 8] == pytest.approx(0.3 + 0.1)
+    normalised = grasp_scores(q, hm, rule(prior_height_unit_m=0.1))  # the first weights' scale
+    assert normalised[3, 5, 6] == pytest.approx(0.3 + 0.5) and normalised[3, 7, 8] == pytest.approx(0.3 + 1.0)
     assert np.array_equal(grasp_scores(q, hm, rule(action_prior=False)), q)
 
 

@@ -43,3 +43,13 @@ def test_push_at_a_shafts_side_rolls_it_several_centimetres(setup) -> None:
     grasp_check.check_push(cell, cfg, scene, across, report)
     assert report.pushes_refused == 0, report.refusals
     assert report.push_moved_cm[0] > 3.0
+
+
+def test_clutter_check_grasps_each_scene_as_laid_out_and_cleared() -> None:
+    cfg = load_config("suspension")
+    counts = grasp_check.run_clutter_check(cfg, 1)
+    assert set(counts) == {"clutter", "neighbours removed"}
+    assert all(sum(tally.values()) == 1 for tally in counts.values())
+    # Alone, a well-aimed grasp on a suspension part holds (the test above); so it must with the
+    # neighbours taken out of a clutter scene.
+    assert counts["neighbours removed"] == {"held_target": 1}

@@ -4,4 +4,4 @@ The data flow (see DESIGN.md): perception -> task planner -> motion planner -> w
 heightmap -> entropy gate -> Q-networks with action prior -> primitive -> reward -> replay -> trainer.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

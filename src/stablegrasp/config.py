@@ -126,6 +126,7 @@ class PrimitiveConfig:
         _positive(self, "push_length_m", "lift_height_m", "hold_s")
 
 
+
 @dataclass(frozen=True)
 class LearningConfig:
     """Deep Q-learning as VPG; values recorded with every run."""
@@ -139,13 +140,19 @@ class LearningConfig:
     epsilon_decay_steps: int = 2000
     replay_capacity: int = 5000
     replay_batch: int = 1
+    # The action prior adds s / prior_height_unit_m to Q (eq. 5). 1.0: s in metres, the paper's literal
+    # form, which adds at most a few hundredths to a Q of up to 1 and so only breaks ties; the first
+    # shipped weights divided by entropy.max_height_m, which adds up to 1 and pulled grasps to the
+    # highest point whatever Q said (their weights files record it).
+    prior_height_unit_m: float = 1.0
     phase1_max_steps: int = 1500
     phase1_window: int = 50  # rolling window for phase 1's convergence test
     phase1_success: float = 0.85  # phase 1 ends when the rolling grasp success reaches this
     checkpoint_every: int = 50
 
     def validate(self) -> None:
-        _positive(self, "rotations", "learning_rate", "replay_capacity", "replay_batch", "checkpoint_every")
+        _positive(self, "rotations", "learning_rate", "replay_capacity", "replay_batch", "checkpoint_every",
+                  "prior_height_unit_m")
         if self.rotations % 2:
             raise UserError("learning.rotations must be even (grasps are symmetric under half a turn)")
         if not 0 <= self.discount < 1:

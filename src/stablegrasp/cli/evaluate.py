@@ -1,11 +1,14 @@
 """`stablegrasp evaluate`: greedy episodes of a trained policy; DESIGN.md's metrics as JSON.
 
     stablegrasp evaluate --objects SET --policy {pretrained,RUN_DIR,FILE} [--method {ours,vpg}]
-                         [--episodes N] [--seed S] [--depth-noise l515]
+                         [--episodes N] [--seed S] [--depth-noise l515] [--entropy-threshold NATS]
                          [--cases FILE ... --mesh-dir DIR --goals FILE] [--json FILE]
 
 Seeded scenes use seeds S..S+N-1 (default 0..N-1), disjoint from training seeds. ``--cases`` runs
 VPG's test-case files instead (blocks), each once, with its goal object from ``--goals`` as target.
+``--entropy-threshold`` runs the weights with another gate threshold than the one they carry (the
+gate is a rule, not learnt); study it on development seeds (``--seed 800000``), never on the
+evaluation seeds a result is reported on.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--episodes", type=int, default=50)
     p.add_argument("--seed", type=int, default=0, help="first evaluation scene seed")
     p.add_argument("--depth-noise", choices=("l515", "d435"), default=None, help="simulate wrist camera noise")
+    p.add_argument("--entropy-threshold", type=float, metavar="NATS",
+                   help="gate threshold instead of the weights' own (methods with the gate only)")
     p.add_argument("--cases", type=Path, nargs="+", help="VPG test-case files (blocks)")
     p.add_argument("--mesh-dir", type=Path, help="folder of the case files' meshes (default: the shipped VPG blocks)")
     p.add_argument("--goals", type=Path, help="goals.json naming each case's target (default: the shipped one)")
@@ -46,6 +51,12 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(2)
     weights = resolve_policy(args.policy, cfg.name, args.method)
     agent = Agent.load(weights, cfg)
+    if args.entropy_threshold is not None:
+        if not agent.rule.entropy_gate:
+            raise UserError(f"--entropy-threshold: {weights} chooses its primitive without the entropy gate")
+        if not 0 <= args.entropy_threshold < float("inf"):
+            raise UserError(f"--entropy-threshold must be a finite number >= 0, not {args.entropy_threshold}")
+        agent.set_threshold(args.entropy_threshold)
     env = make_eval_env(cfg, agent, args.depth_noise)
     if args.cases:
         jobs = list(case_jobs(args.cases, args.mesh_dir, args.goals))
@@ -58,7 +69,8 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(str(exc)) from None
         records = evaluate(env, agent, seeded_jobs(seeds), total=len(seeds), progress=not args.quiet)
         where = {"seeds": [seeds[0], seeds[-1]]}
-    result = report(cfg, agent, records, policy=str(weights), depth_noise=args.depth_noise, **where)
+    result = report(cfg, agent, records, policy=str(weights), depth_noise=args.depth_noise,
+                    entropy_threshold_override=args.entropy_threshold, **where)
     print_summary(result)
     if args.json:
         write_json(args.json, result)
@@ -85,5 +97,5 @@ def print_summary(result: dict) -> None:
     print(
         f"{result['object_set']}/{result['method']}: target success {pct(t)} over {result['episodes']} episodes; "
         f"grasp success {pct(g)} of {g['n']} grasps; mean actions {result['mean_actions']}; "
-        f"push ratio {result['push_ratio']}"
+        f"push ratio {result['push_ratio']}; grasp outcomes {result['grasp_outcomes']}"
     )

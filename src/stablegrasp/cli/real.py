@@ -176,6 +176,7 @@ def _view_joints(arm, cfg, objects, flange_T_camera: np.ndarray, centre: tuple[f
 @_hardware_errors_are_user_errors
 def run_demo(args: argparse.Namespace) -> int:
     from stablegrasp.config import load_config
+    from stablegrasp.geometry.feasibility import fixture_clear
     from stablegrasp.geometry.heightmap import HeightmapGrid
     from stablegrasp.hardware.cell_config import load_cell_config, pose_matrix
     from stablegrasp.hardware.dry_run import DryRunArm
@@ -202,15 +203,15 @@ def run_demo(args: argparse.Namespace) -> int:
         grid = HeightmapGrid(objects.heightmap, centre)
         budget = 1 if args.dry_run else objects.action_budget  # a dry run changes nothing: one decision
         held = False
+        p = objects.primitive
         for step in range(budget):
             arm.move_joints(_view_joints(arm, cfg, objects, flange_T_camera, centre)[None])
             # A dry run captures from where the arm really is (it never moved): start it at the view pose.
             hm = _heightmap(cell.camera.capture(), cell.camera, grid, cfg)
-            action = agent.act(hm)
+            action = agent.act(hm, feasible=fixture_clear(grid, cfg.surface_bounds, agent.rotations, p.push_length_m))
             d = action.decision
             x, y, z, yaw = action_pose(d.primitive, d.rotation, d.row, d.col, hm, grid, agent.rotations,
                                        cfg.surface_z_m, objects.primitive)
-            p = objects.primitive
             name = PRIMITIVE_NAMES[d.primitive]
             # the demo's decision image: heightmap | Q map, chosen pixel and gripper axis, entropy vs threshold
             save_png(args.out / f"decision_{step:02d}.png", decision_panel(

@@ -28,6 +28,7 @@ from stablegrasp.evaluation.metrics import sample_efficiency
 from stablegrasp.learning.trainer import Trainer, TrainSettings
 from stablegrasp.policy.agent import Agent
 from stablegrasp.storage import write_json
+from stablegrasp.world.env import GRASP_OUTCOMES
 
 
 @dataclass(frozen=True)
@@ -129,6 +130,8 @@ METRIC_KEYS = (
     "push_ratio",
     "in_hand_drift_mm",
     "in_hand_rotation_deg",
+    "grasp_outcomes",
+    "refusals",
 )
 
 
@@ -148,7 +151,7 @@ def summarise_run(run_dir: Path) -> dict[str, Any]:
     clutter = [(step, held) for step, held, phase in sorted(episodes.values()) if phase == 2]
     evaluation = json.loads((run_dir / "evaluation.json").read_text())
     return {
-        "evaluation": {k: evaluation[k] for k in METRIC_KEYS},
+        "evaluation": {k: evaluation.get(k) for k in METRIC_KEYS},  # evaluations before 0.2 lack the outcomes
         "training_actions": lines[-1]["step"] if lines else 0,
         "training_episodes": len(episodes),
         "phase2_start_step": min((x["step"] for x in lines if x["phase"] == 2), default=None),
@@ -198,13 +201,19 @@ def _write_table(results: dict[str, Any], path: Path) -> None:
     def num(v: float | None, fmt: str = "{:.2f}") -> str:
         return "n/a" if v is None else fmt.format(v)
 
+    def outcomes(counts: dict[str, int] | None) -> str:
+        if counts is None:
+            return "n/a"
+        return " / ".join(str(counts.get(k, 0)) for k in GRASP_OUTCOMES)
+
     rows = [
         f"Benchmark (stablegrasp {results['version']}): per set, every variant trained with the same number of "
         "actions and seed, evaluated greedily on the same scenes (seeds 0..episodes-1, disjoint from training).",
         "",
         "| set | method | training actions | target success [95% CI] | grasp success [95% CI] | episodes | mean actions "
-        "| push ratio | drift mm | rotation deg | actions to 80% (rolling 200) | s/step |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| push ratio | drift mm | rotation deg | grasps: " + " / ".join(GRASP_OUTCOMES) + " "
+        "| actions to 80% (rolling 200) | s/step |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for name, per_set in results["sets"].items():
         for variant, r in per_set["variants"].items():
@@ -212,7 +221,7 @@ def _write_table(results: dict[str, Any], path: Path) -> None:
             rows.append(
                 f"| {name} | {variant} | {r['training_actions']} | {pct(e['target_success_rate'])} | "
                 f"{pct(e['grasp_success_rate'])} | {e['episodes']} | {num(e['mean_actions'])} | {num(e['push_ratio'])} | "
-                f"{num(e['in_hand_drift_mm'])} | {num(e['in_hand_rotation_deg'])} | "
+                f"{num(e['in_hand_drift_mm'])} | {num(e['in_hand_rotation_deg'])} | {outcomes(e.get('grasp_outcomes'))} | "
                 f"{num(r['sample_efficiency_actions'], '{:d}')} | {num(r['training_seconds_per_step'])} |"
             )
     path.write_text("\n".join(rows) + "\n")

@@ -14,7 +14,7 @@ from tqdm import tqdm
 
 from stablegrasp import __version__
 from stablegrasp.config import ObjectSetConfig, config_to_dict
-from stablegrasp.evaluation.metrics import EpisodeRecord, summarise
+from stablegrasp.evaluation.metrics import EpisodeRecord, refusal_kind, summarise
 from stablegrasp.learning.rewards import make_reward
 from stablegrasp.learning.trainer import TRAIN_SEED_BASE
 from stablegrasp.policy.agent import Agent
@@ -39,15 +39,20 @@ def run_episode(env: GraspEnv, agent: Agent, *, seed: int, scene: Scene | None =
     done = False
     while not done:
         heightmap = obs["heightmap"]
-        action = agent.act(heightmap, excluded=guard.skip(None, heightmap))
+        action = agent.act(heightmap, excluded=guard.skip(None, heightmap), feasible=env.action_mask())
         obs, _, terminated, truncated, info = env.step(action.as_env_action())
         guard.tried(None, heightmap, action.decision, refused=not info["executed"])
         done = terminated or truncated
         record.actions += 1
         if action.decision.primitive == GRASP:
             record.grasps += 1
+            outcome = info["grasp_outcome"]
+            record.grasp_outcomes[outcome] = record.grasp_outcomes.get(outcome, 0) + 1
         else:
             record.pushes += 1
+        if info["refused"]:
+            kind = f"{info['primitive']}: {refusal_kind(info['refused'])}"
+            record.refusals[kind] = record.refusals.get(kind, 0) + 1
         if info["target_held"]:
             record.success = True
             record.grasps_held_target += 1

@@ -27,6 +27,8 @@ class EpisodeRecord:
     grasps_held_target: int = 0
     drift_mm: list[float] = field(default_factory=list)  # per grasp that held the target
     rotation_deg: list[float] = field(default_factory=list)
+    grasp_outcomes: dict[str, int] = field(default_factory=dict)  # outcome -> count (world.env.GRASP_OUTCOMES)
+    refusals: dict[str, int] = field(default_factory=dict)  # refusal reason, coordinates left out -> count
 
 
 def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
@@ -61,7 +63,22 @@ def summarise(episodes: Sequence[EpisodeRecord]) -> dict[str, Any]:
         "push_ratio": sum(e.pushes for e in episodes) / actions if actions else None,
         "in_hand_drift_mm": float(np.mean(drift)) if drift else None,
         "in_hand_rotation_deg": float(np.mean(rot)) if rot else None,
+        "grasp_outcomes": _total(e.grasp_outcomes for e in episodes),
+        "refusals": _total(e.refusals for e in episodes),
     }
+
+
+def _total(counts: Any) -> dict[str, int]:
+    total: dict[str, int] = {}
+    for c in counts:
+        for key, n in c.items():
+            total[key] = total.get(key, 0) + n
+    return dict(sorted(total.items(), key=lambda kv: -kv[1]))
+
+
+def refusal_kind(reason: str) -> str:
+    """A refusal reason without its coordinates, so that like refusals count together."""
+    return reason.split("(")[0].split("[")[0].strip()
 
 
 def sample_efficiency(

@@ -4,8 +4,14 @@ One training step = one action in the cell:
 
 1. the agent picks an action on the current heightmap (ε-greedy, :mod:`stablegrasp.policy.agent`);
 2. the cell executes it; the reward function scores it (:mod:`stablegrasp.learning.rewards`);
-3. the label is y = r + γ V(s'), V(s') the Q value of the greedy action on the next heightmap
-   (0 when the episode terminated: the target is held or gone; a budget truncation still bootstraps);
+3. the label is y = r + γ V(s'), V(s') the Q value of the greedy action on the next heightmap, with
+   VPG's rule that an action which changed nothing (no detectable heightmap change, nothing held)
+   has no future (V = 0): a refused or empty action is worth 0, not half of the state's value, so a
+   greedy policy stops repeating it at once. A budget truncation bootstraps. A terminated episode
+   (target held, or gone) has V = 0 for ours; VPG's trainer knows no episode ends and bootstraps
+   after a successful grasp too, from the heightmap left where the target was (without this its
+   push Q, 0.5 + γ V on every push that moves something, reaches 1 = a perfect grasp's Q, and the
+   larger-maximum rule chose pushes only);
 4. Huber loss between y and Q(s, a) at the executed pixel only -- for a grasp at both rotations k
    and k + R/2, which are the same grasp -- and one optimiser step;
 5. the sample goes into the replay buffer with its surprise |Q(s, a) - y|; ``replay_batch`` samples
@@ -44,6 +50,7 @@ import torch.nn.functional as F
 
 from stablegrasp import __version__
 from stablegrasp.config import ObjectSetConfig, config_to_dict
+from stablegrasp.geometry.heightmap import heightmap_changed
 from stablegrasp.learning.checkpoint import load_checkpoint, save_checkpoint
 from stablegrasp.learning.curves import plot_learning_curves
 from stablegrasp.learning.replay import ReplayBuffer
@@ -86,6 +93,7 @@ def resolved_settings(cfg: ObjectSetConfig, settings: TrainSettings) -> dict[str
         "learning_rate": cfg.learning.learning_rate,
         "weight_decay": cfg.learning.weight_decay,
         "loss": "Huber (smooth L1, delta 1) at the executed pixel",
+        "centre_channel": "proximity",  # the networks' second input (policy/network.py)
         "scene_seeds": f"{TRAIN_SEED_BASE} + seed * {SEEDS_PER_RUN} + episode",
         "config": config_to_dict(cfg),
     }
@@ -173,9 +181,12 @@ class Trainer:
 
                 # Bootstrap from the greedy value of the next state (its forward pass picks the next action too).
                 t0 = time.perf_counter()
-                next_action = None if terminated else self._act(next_heightmap)
+                held = bool(info["target_held"])
+                bootstraps = not terminated or (self.settings.method == "vpg" and held)
+                next_action = self._act(next_heightmap) if bootstraps else None
                 times.forward = time.perf_counter() - t0
-                value = 0.0 if next_action is None else next_action.greedy.q_value
+                changed = held or heightmap_changed(heightmap, next_heightmap, self.cfg.reward)
+                value = next_action.greedy.q_value if next_action is not None and changed else 0.0
                 label = reward + lc.discount * value
 
                 t0 = time.perf_counter()
@@ -228,7 +239,7 @@ class Trainer:
 
     def _act(self, heightmap: np.ndarray) -> Action:
         epsilon = epsilon_at(self.step - self.phase_start_step, self.cfg)
-        return self.agent.act(heightmap, epsilon=epsilon, grasp_only=self.phase == 1)
+        return self.agent.act(heightmap, epsilon=epsilon, grasp_only=self.phase == 1, feasible=self.env.action_mask())
 
     def _learn(self, heightmap: np.ndarray, primitive: int, k: int, row: int, col: int, label: float) -> float:
         """One optimiser step on the Huber loss at the executed pixel; returns Q(s, a) before the step."""
@@ -288,6 +299,7 @@ class Trainer:
             "drift_mm": info["drift_mm"],
             "rotation_deg": info["rotation_deg"],
             "refused": info["refused"],
+            "grasp_outcome": info["grasp_outcome"],
             "seconds": asdict(times),
         }
 

@@ -32,7 +32,8 @@ import cv2
 import numpy as np
 
 from stablegrasp.config import ObjectSetConfig
-from stablegrasp.geometry.heightmap import HeightmapGrid
+from stablegrasp.geometry.feasibility import fixture_clear
+from stablegrasp.geometry.heightmap import HeightmapGrid, SurfaceBounds
 from stablegrasp.perception.detect import Detection
 from stablegrasp.perception.tracking import Tracker
 from stablegrasp.policy.action import action_pose
@@ -57,6 +58,7 @@ class Workcell(Protocol):
     """What the task planner needs of a cell, simulated or real."""
 
     surface_z: float
+    surface_bounds: SurfaceBounds | None  # the work surface's extent where fixtures bound it (a bin)
 
     def look(self) -> list[Detection]:
         """Objects on the work surface seen by the side camera now."""
@@ -235,7 +237,9 @@ class TaskPlanner:
 
     def _act(self, heightmap: np.ndarray, grid: HeightmapGrid, report: TargetReport,
              excluded: Sequence[Decision]) -> tuple[StepRecord, Decision]:
-        action = self.agent.act(heightmap, excluded=excluded)
+        feasible = fixture_clear(grid, getattr(self.cell, "surface_bounds", None), self.agent.rotations,
+                                 self.cfg.primitive.push_length_m)
+        action = self.agent.act(heightmap, excluded=excluded, feasible=feasible)
         d = action.decision
         pose = action_pose(d.primitive, d.rotation, d.row, d.col, heightmap, grid, self.agent.rotations,
                            self.cell.surface_z, self.cfg.primitive)

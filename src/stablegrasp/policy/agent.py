@@ -1,10 +1,14 @@
 """The policy: both Q-networks, the selection rule and epsilon-greedy exploration; weights on disk.
 
-Exploration (with probability ε): a uniformly random rotation and pixel for the primitive. Methods
-without the entropy gate (VPG, ``--no-entropy-gate``) also draw the primitive at random, as VPG does;
-with the gate the primitive stays the gate's (the gate is a rule, not something to explore). With the
-action prior a random grasp is drawn among occupied pixels (AP = 1) -- the paper credits the prior with
-"an enhanced exploration strategy" -- without it, anywhere on the heightmap.
+Exploration (with probability ε) is each method's own. VPG explores as VPG's trainer does: the
+primitive is drawn at random and executed at the greedy rotation and pixel of its Q map (a uniformly
+random pixel of a target-centred heightmap almost never lies on the target, so a target-only grasp
+reward stayed out of reach and VPG never learnt to grasp). Ours: a uniformly random rotation and pixel
+for the primitive; with the action prior a random grasp is drawn among occupied pixels (AP = 1) -- the
+paper credits the prior with "an enhanced exploration strategy" -- without it, anywhere on the
+heightmap. With the entropy gate the primitive stays the gate's (the gate is a rule, not something to
+explore); ``--no-entropy-gate`` draws it at random. Every draw stays inside the ``feasible`` mask
+(:mod:`stablegrasp.policy.selection`).
 
 Weights files (``weights.pt``) hold both networks' state dicts plus what is needed to use them right:
 object set, method, switches, entropy threshold, rotations, heightmap size. ``--policy pretrained``
@@ -14,6 +18,7 @@ reads ``stablegrasp/weights/<set>/<method>.pt`` inside the package; ``--policy R
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
@@ -32,6 +37,7 @@ from stablegrasp.policy.selection import (
     PUSH,
     Decision,
     SelectionRule,
+    best_pixel,
     choose_primitive,
     occupied_cells,
     select,
@@ -64,6 +70,8 @@ class Agent:
         entropy_gate: bool = True,
         action_prior: bool = True,
         threshold: float | None = None,
+        prior_height_unit_m: float | None = None,
+        centre_channel: str = "proximity",
         seed: int = 0,
     ) -> None:
         self.cfg = cfg
@@ -74,9 +82,15 @@ class Agent:
             cfg.entropy.max_height_m,
             entropy_gate=entropy_gate,
             action_prior=action_prior,
+            prior_height_unit_m=cfg.learning.prior_height_unit_m if prior_height_unit_m is None else prior_height_unit_m,
         )
-        self.nets = QNetworks(cfg.heightmap.pixels, cfg.learning.rotations, cfg.entropy.max_height_m, NETWORK_WIDTH)
+        self.nets = QNetworks(cfg.heightmap.pixels, cfg.learning.rotations, cfg.entropy.max_height_m, NETWORK_WIDTH,
+                              centre_channel)
         self.rng = np.random.default_rng(seed)
+
+    def set_threshold(self, nats: float) -> None:
+        """Gate with another entropy threshold (a rule, not learnt: the networks stay as trained)."""
+        self.rule = dataclasses.replace(self.rule, threshold=float(nats))
 
     @property
     def rotations(self) -> int:
@@ -92,13 +106,14 @@ class Agent:
 
     def act(
         self, heightmap: np.ndarray, *, epsilon: float = 0.0, grasp_only: bool = False,
-        excluded: Sequence[Decision] = (),
+        excluded: Sequence[Decision] = (), feasible: np.ndarray | None = None,
     ) -> Action:
         """Choose an action for a heightmap (N, N) metres; ε = 0 is the greedy policy. ``excluded``:
-        actions the greedy choice must not repeat (see :mod:`stablegrasp.policy.selection`)."""
+        actions the greedy choice must not repeat; ``feasible``: the (2, R, N, N) mask of actions the
+        cell's fixtures allow (see :mod:`stablegrasp.policy.selection`)."""
         entropy = heightmap_entropy(heightmap, self.cfg.entropy)
         push_q, grasp_q = self.q_maps(heightmap, push=not grasp_only)
-        greedy = select(push_q, grasp_q, heightmap, entropy, self.rule, excluded)
+        greedy = select(push_q, grasp_q, heightmap, entropy, self.rule, excluded, feasible)
         if epsilon <= 0 or self.rng.random() >= epsilon:
             return Action(greedy, greedy, entropy, explored=False)
         if push_q is None:
@@ -107,14 +122,23 @@ class Agent:
             primitive = choose_primitive(push_q, grasp_q, entropy, self.rule)
         else:
             primitive = int(self.rng.integers(2))
-        k = int(self.rng.integers(self.rotations))
-        candidates = np.argwhere(occupied_cells(heightmap)) if (primitive == GRASP and self.rule.action_prior) else None
-        if candidates is not None and len(candidates):
-            row, col = (int(v) for v in candidates[self.rng.integers(len(candidates))])
-        else:
-            row, col = (int(v) for v in self.rng.integers(heightmap.shape[0], size=2))
+        if self.method == "vpg":
+            decision = best_pixel(primitive, push_q, grasp_q, heightmap, self.rule, excluded, feasible)
+            return Action(decision, greedy, entropy, explored=True)
+        k, row, col = self._random_action(primitive, heightmap, feasible)
         q = (push_q if primitive == PUSH else grasp_q)[k, row, col]
         return Action(Decision(primitive, k, row, col, float(q)), greedy, entropy, explored=True)
+
+    def _random_action(self, primitive: int, heightmap: np.ndarray, feasible: np.ndarray | None) -> tuple[int, int, int]:
+        """A uniformly random (k, row, col) of the primitive: feasible, and occupied for a grasp with the prior."""
+        allowed = np.ones((self.rotations, *heightmap.shape), bool) if feasible is None else feasible[primitive]
+        if primitive == GRASP and self.rule.action_prior:
+            allowed = allowed & occupied_cells(heightmap)[None]
+        candidates = np.argwhere(allowed)
+        if not len(candidates):  # nothing occupied, or a mask that allows nothing: anywhere
+            return (int(self.rng.integers(self.rotations)), *(int(v) for v in self.rng.integers(heightmap.shape[0], size=2)))
+        k, row, col = (int(v) for v in candidates[self.rng.integers(len(candidates))])
+        return k, row, col
 
     # -- weights on disk ---------------------------------------------------------------------------
 
@@ -129,6 +153,8 @@ class Agent:
             "rotations": self.rotations,
             "pixels": self.cfg.heightmap.pixels,
             "max_height_m": self.cfg.entropy.max_height_m,
+            "prior_height_unit_m": self.rule.prior_height_unit_m,
+            "centre_channel": self.nets.grasp.centre_channel,
             "network_width": NETWORK_WIDTH,
         }
 
@@ -153,6 +179,9 @@ class Agent:
             entropy_gate=data["entropy_gate"],
             action_prior=data["action_prior"],
             threshold=data["entropy_threshold"],
+            # Files from before the setting divided the prior's heights by max_height_m.
+            prior_height_unit_m=data.get("prior_height_unit_m", data["max_height_m"]),
+            centre_channel=data.get("centre_channel", "radius"),
             seed=seed,
         )
         agent.nets.load_state_dict(data["state_dict"])

@@ -8,9 +8,15 @@ is rotated back by +θ_k. All R rotations go through the network as ONE batch.
 
 Input channels, per rotated pixel:
   0. height above the work surface divided by ``entropy.max_height_m`` (so about 0..1 for every set),
-  1. distance from the heightmap centre divided by half the heightmap side. The state is centred on the
-     target by construction; this fixed channel tells the otherwise translation-invariant network where
-     that is. It is the same for every state, so it is no target mask (the paper uses none).
+  1. where the centre is. The state is centred on the target by construction; this fixed channel tells
+     the otherwise translation-invariant network where that is. It is the same for every state, so it
+     is no target mask (the paper uses none). ``centre_channel="proximity"`` (the default):
+     exp(-r^2 / 2 sigma^2), r the distance from the centre and sigma = ``PROXIMITY_SIGMA`` of half the
+     heightmap side; it fades to 0 far from the centre, where the input then looks like the canvas
+     padding. ``"radius"`` (the first shipped weights): r divided by half the side, which grows without
+     bound towards the corners; a ReLU network extrapolates it, and VPG's Q maps peaked in the
+     heightmap's corners (grasp Q rising from -0.02 at the centre to 0.09 at the corners on ycb, push
+     Q to 0.3), so its greedy grasps and pushes all went to an empty corner.
 
 The rotated canvas is padded to the heightmap's diagonal (rounded up to a multiple of 8) so that no
 part of the heightmap is cut off in any rotation. Three stride-2 convolutions bring it to 1/8
@@ -32,8 +38,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-CHANNELS = 2  # normalised height, distance from the centre
+CHANNELS = 2  # normalised height, where the centre is
 DOWNSAMPLE = 8  # three stride-2 layers
+CENTRE_CHANNELS = ("proximity", "radius")
+PROXIMITY_SIGMA = 0.35  # of half the heightmap side: about 1 at the target, 0.02 at the box's edge
 
 
 def canvas_size(pixels: int) -> int:
@@ -81,8 +89,12 @@ def _rotation_thetas(yaws: torch.Tensor, scale: float) -> torch.Tensor:
 class RotatedQ(nn.Module):
     """Wraps a :class:`QNetwork`: heightmap (N, N) + rotation indices -> Q maps (len(ks), N, N)."""
 
-    def __init__(self, pixels: int, rotations: int, max_height_m: float, width: int = 32) -> None:
+    def __init__(self, pixels: int, rotations: int, max_height_m: float, width: int = 32,
+                 centre_channel: str = "proximity") -> None:
         super().__init__()
+        if centre_channel not in CENTRE_CHANNELS:
+            raise ValueError(f"centre_channel must be one of {CENTRE_CHANNELS}, not {centre_channel!r}")
+        self.centre_channel = centre_channel
         self.pixels = pixels
         self.rotations = rotations
         self.max_height_m = max_height_m
@@ -92,7 +104,8 @@ class RotatedQ(nn.Module):
         # Distance from the centre on the canvas, in units of half the heightmap side.
         coords = (torch.arange(self.canvas, dtype=torch.float32) + 0.5 - self.canvas / 2.0) / (pixels / 2.0)
         radius = torch.sqrt(coords[None, :] ** 2 + coords[:, None] ** 2)
-        self.register_buffer("radius", radius[None, None], persistent=False)
+        centre = torch.exp(-(radius**2) / (2 * PROXIMITY_SIGMA**2)) if centre_channel == "proximity" else radius
+        self.register_buffer("centre", centre[None, None], persistent=False)
 
     def _yaws(self, ks: torch.Tensor) -> torch.Tensor:
         return ks.to(torch.float32) * (2.0 * math.pi / self.rotations)
@@ -104,7 +117,7 @@ class RotatedQ(nn.Module):
         # Canvas cell p' samples the heightmap at (P/N) Rot(θ) p' (normalised coordinates).
         grid = F.affine_grid(_rotation_thetas(self._yaws(ks), p / n), [len(ks), 1, p, p], align_corners=False)
         rotated = F.grid_sample(height, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
-        x = torch.cat([rotated, self.radius.expand(len(ks), 1, p, p)], dim=1)
+        x = torch.cat([rotated, self.centre.expand(len(ks), 1, p, p)], dim=1)
         return x.contiguous(memory_format=torch.channels_last)
 
     def uncanonical(self, q_low: torch.Tensor, ks: torch.Tensor) -> torch.Tensor:
@@ -122,10 +135,11 @@ class RotatedQ(nn.Module):
 class QNetworks(nn.Module):
     """The push and the grasp network of one policy."""
 
-    def __init__(self, pixels: int, rotations: int, max_height_m: float, width: int = 32) -> None:
+    def __init__(self, pixels: int, rotations: int, max_height_m: float, width: int = 32,
+                 centre_channel: str = "proximity") -> None:
         super().__init__()
-        self.push = RotatedQ(pixels, rotations, max_height_m, width)
-        self.grasp = RotatedQ(pixels, rotations, max_height_m, width)
+        self.push = RotatedQ(pixels, rotations, max_height_m, width, centre_channel)
+        self.grasp = RotatedQ(pixels, rotations, max_height_m, width, centre_channel)
 
     @property
     def rotations(self) -> int:

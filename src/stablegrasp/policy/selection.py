@@ -3,19 +3,21 @@
 Ours: push when the heightmap's entropy H exceeds the calibrated threshold (eq. 1), else grasp. A push
 is the argmax of the push Q maps. A grasp is
 
-    a = argmax_a  Q(s, a) * AP(s, a) + s~,     AP = [s > OCCUPIED_M]       (eq. 4, 5)
+    a = argmax_a  max(Q(s, a), 0) * AP(s, a) + s~,     AP = [s > OCCUPIED_M]       (eq. 4, 5)
 
 over every rotation and pixel, where s is the heightmap (metres above the work surface). The paper's
 AP = [s > 0] taken literally counts the bare table: the simulated rangefinder returns it at about
 1e-8 m above the surface, and a real camera within its noise (1-2 mm at capture height), so a cell
 counts as occupied above OCCUPIED_M = 2 mm (the thinnest part of any set is thicker than that).
 
-Scale (the paper leaves it open): s~ = clip(s / entropy.max_height_m, 0, 1), the same normalised
-height the networks see. Q values live on the reward scale (a held target earns up to 1; a grasp's Q
-is about 0.9 once learnt, 0 for a miss), and s~ runs from 0 on the table to 1 at the set's tallest
-expected height, so early in training, when Q is flat, the prior picks the top of the pile (the
-paper's point: grasp stacked objects from above), while a learnt gap in Q between the target and a
-neighbour (about 0.9) outweighs any height difference between parts (suspension parts: 0.15-0.4).
+Scale (the paper leaves it open): s~ = clip(s, 0, max_height_m) / prior_height_unit_m
+(``learning.prior_height_unit_m``). Q values live on the reward scale (a held target earns up to 1).
+With the default unit of 1 m (s in metres, the paper's literal eq. 5) the height term adds at most
+0.06-0.2 (the set's tallest expected height): it decides where Q is flat -- early in training, or
+between equally good grasps -- and so still grasps a pile from the top, but it cannot overrule a
+learnt difference in Q. Dividing by max_height_m instead (the first shipped weights) added up to 1
+and pulled greedy grasps onto the highest point nearby: on ycb half the greedy grasps in training
+closed on nothing, a median 16 mm off the target's centre, at Q 0.5.
 
 VPG's rule: no gate and no prior; the primitive whose Q map has the larger maximum, at its argmax.
 Ablations switch the gate (then the larger maximum of the raw Q maps chooses the primitive) or the
@@ -49,17 +51,19 @@ class SelectionRule:
     entropy_gate: bool
     action_prior: bool
     threshold: float  # nats; push when H > threshold (used only with the gate)
-    max_height_m: float  # heights are divided by this for the prior (see the module docstring)
+    max_height_m: float  # heights are clipped to this for the prior (see the module docstring)
+    prior_height_unit_m: float = 1.0  # and then divided by this
 
     @classmethod
     def for_method(
-        cls, method: str, threshold: float, max_height_m: float, *, entropy_gate: bool = True, action_prior: bool = True
+        cls, method: str, threshold: float, max_height_m: float, *, entropy_gate: bool = True, action_prior: bool = True,
+        prior_height_unit_m: float = 1.0,
     ) -> "SelectionRule":
         """The rule of ``ours`` (with its ablation switches) or of ``vpg`` (neither gate nor prior)."""
         if method == "vpg":
-            return cls(False, False, threshold, max_height_m)
+            return cls(False, False, threshold, max_height_m, prior_height_unit_m)
         if method == "ours":
-            return cls(entropy_gate, action_prior, threshold, max_height_m)
+            return cls(entropy_gate, action_prior, threshold, max_height_m, prior_height_unit_m)
         raise ValueError(f"unknown method {method!r}")
 
 
@@ -72,11 +76,6 @@ class Decision:
     q_value: float  # Q of the chosen primitive at (rotation, row, col)
 
 
-def normalised_height(heightmap: np.ndarray, max_height_m: float) -> np.ndarray:
-    """s~ = clip(s / max_height_m, 0, 1): the prior's height term (and the networks' input scale)."""
-    return np.clip(np.asarray(heightmap, dtype=np.float32) / max_height_m, 0.0, 1.0)
-
-
 def occupied_cells(heightmap: np.ndarray) -> np.ndarray:
     """AP(s) of eq. 4 as a boolean (N, N) mask."""
     return np.asarray(heightmap) > OCCUPIED_M
@@ -87,7 +86,17 @@ def grasp_scores(grasp_q: np.ndarray, heightmap: np.ndarray, rule: SelectionRule
     if not rule.action_prior:
         return grasp_q
     occupied = occupied_cells(heightmap)[None]
-    return grasp_q * occupied + normalised_height(heightmap, rule.max_height_m)[None]
+    height = np.clip(np.asarray(heightmap, dtype=np.float32), 0.0, rule.max_height_m) / rule.prior_height_unit_m
+    # Grasp labels are never negative, so Q < 0 is an untrained network's artefact; clipped, an
+    # occupied cell can never score below the bare table, which is what AP means.
+    return np.maximum(grasp_q, 0.0) * occupied + height[None]
+
+
+def restrict(scores: np.ndarray, primitive: int, feasible: np.ndarray | None) -> np.ndarray:
+    """``scores`` (R, N, N) with the actions the mask rules out at -inf (unchanged if it rules out all)."""
+    if feasible is None or not feasible[primitive].any():
+        return scores
+    return np.where(feasible[primitive], scores, -np.inf)
 
 
 def _argmax(scores: np.ndarray) -> tuple[int, int, int]:
@@ -96,14 +105,16 @@ def _argmax(scores: np.ndarray) -> tuple[int, int, int]:
 
 
 def choose_primitive(
-    push_q: np.ndarray | None, grasp_q: np.ndarray, entropy: float, rule: SelectionRule
+    push_q: np.ndarray | None, grasp_q: np.ndarray, entropy: float, rule: SelectionRule,
+    feasible: np.ndarray | None = None,
 ) -> int:
-    """Gate (push when H > threshold) or, without it, the primitive with the larger Q maximum."""
+    """Gate (push when H > threshold) or, without it, the primitive with the larger (feasible) Q maximum."""
     if push_q is None:
         return GRASP
     if rule.entropy_gate:
         return PUSH if entropy > rule.threshold else GRASP
-    return PUSH if float(push_q.max()) > float(grasp_q.max()) else GRASP
+    push_max = float(restrict(push_q, PUSH, feasible).max())
+    return PUSH if push_max > float(restrict(grasp_q, GRASP, feasible).max()) else GRASP
 
 
 def _without(scores: np.ndarray, primitive: int, excluded: Sequence[Decision]) -> np.ndarray:
@@ -121,20 +132,21 @@ def _without(scores: np.ndarray, primitive: int, excluded: Sequence[Decision]) -
 
 
 def best_pixel(primitive: int, push_q: np.ndarray | None, grasp_q: np.ndarray, heightmap: np.ndarray,
-               rule: SelectionRule, excluded: Sequence[Decision] = ()) -> Decision:
-    """The greedy rotation and pixel of a given primitive, leaving out ``excluded`` actions."""
+               rule: SelectionRule, excluded: Sequence[Decision] = (), feasible: np.ndarray | None = None) -> Decision:
+    """The greedy rotation and pixel of a given primitive, leaving out ``excluded`` and infeasible actions."""
     if primitive == PUSH:
         if push_q is None:
             raise ValueError("a push needs push Q maps")
-        k, row, col = _argmax(_without(push_q, PUSH, excluded))
+        k, row, col = _argmax(_without(restrict(push_q, PUSH, feasible), PUSH, excluded))
         return Decision(PUSH, k, row, col, float(push_q[k, row, col]))
-    k, row, col = _argmax(_without(grasp_scores(grasp_q, heightmap, rule), GRASP, excluded))
+    k, row, col = _argmax(_without(restrict(grasp_scores(grasp_q, heightmap, rule), GRASP, feasible), GRASP, excluded))
     return Decision(GRASP, k, row, col, float(grasp_q[k, row, col]))
 
 
 def select(
     push_q: np.ndarray | None, grasp_q: np.ndarray, heightmap: np.ndarray, entropy: float, rule: SelectionRule,
-    excluded: Sequence[Decision] = (),
+    excluded: Sequence[Decision] = (), feasible: np.ndarray | None = None,
 ) -> Decision:
     """The greedy decision. ``push_q=None`` means grasps only (phase 1 of training)."""
-    return best_pixel(choose_primitive(push_q, grasp_q, entropy, rule), push_q, grasp_q, heightmap, rule, excluded)
+    primitive = choose_primitive(push_q, grasp_q, entropy, rule, feasible)
+    return best_pixel(primitive, push_q, grasp_q, heightmap, rule, excluded, feasible)

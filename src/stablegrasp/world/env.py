@@ -17,7 +17,8 @@ A refused primitive changes nothing but still costs an action.
 
 ``info`` holds the ground truth: target_id, held_id, target_held, drift_mm, rotation_deg,
 entropy_before, entropy_after, refused (reason or None), executed, primitive, pose (x, y, z, yaw),
-actions (used so far), success, lost (why the target can no longer be observed, or None).
+actions (used so far), success, lost (why the target can no longer be observed, or None), and for a
+grasp ``grasp_outcome`` (:func:`grasp_outcome`; None for a push).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ import numpy as np
 from stablegrasp.config import ObjectSetConfig
 from stablegrasp.errors import UserError
 from stablegrasp.geometry.entropy import heightmap_entropy
+from stablegrasp.geometry.feasibility import fixture_clear
 from stablegrasp.geometry.heightmap import HeightmapGrid, heightmap_from_depth
 from stablegrasp.learning.rewards import Outcome, RewardFn
 from stablegrasp.policy.action import action_pose
@@ -50,6 +52,21 @@ def named_depth_noise(name: str | None) -> DepthNoise | None:
     from stablegrasp.world.depth_noise import apply_depth_noise
 
     return lambda depth, rng: apply_depth_noise(depth, rng, name)
+
+
+GRASP_OUTCOMES = ("held_target", "held_neighbour", "closed_on_nothing", "dropped", "refused")
+
+
+def grasp_outcome(executed: bool, held_id: int | None, target_id: int, detected: bool | None) -> str:
+    """What a grasp came to: refused before moving; held the target or a neighbour after the lift;
+    closed on nothing (the fingers met nothing); or dropped (they stopped on something that did not
+    stay between them through the lift and hold). ``detected`` None (a cell that cannot tell) counts
+    an empty grasp as closed on nothing."""
+    if not executed:
+        return "refused"
+    if held_id is not None:
+        return "held_target" if held_id == target_id else "held_neighbour"
+    return "dropped" if detected else "closed_on_nothing"
 
 
 class GraspEnv(gym.Env):
@@ -145,6 +162,12 @@ class GraspEnv(gym.Env):
         entropy = heightmap_entropy(self._heightmap, self.cfg.entropy)
         return self._obs(), {"target_id": self.target_id, "phase": phase, "entropy": entropy, "seed": seed}
 
+    def action_mask(self) -> np.ndarray | None:
+        """(2, R, N, N) mask of the actions on the current observation that the cell's fixtures leave
+        room for (:func:`stablegrasp.geometry.feasibility.fixture_clear`); None when all are."""
+        bounds = getattr(self.sim, "surface_bounds", None)
+        return fixture_clear(self._grid, bounds, self.cfg.learning.rotations, self.cfg.primitive.push_length_m)
+
     def pose_of(self, primitive: int, k: int, row: int, col: int) -> tuple[float, float, float, float]:
         """World pose (x, y, z, yaw) of an action on the current observation (:mod:`stablegrasp.policy.action`)."""
         return action_pose(primitive, k, row, col, self._heightmap, self._grid, self.cfg.learning.rotations,
@@ -205,5 +228,7 @@ class GraspEnv(gym.Env):
             "actions": self._actions,
             "success": target_held,
             "lost": lost,  # why the target can no longer be observed, or None
+            "grasp_outcome": grasp_outcome(bool(outcome.executed), held_id, self.target_id,
+                                           getattr(outcome, "detected", None)) if primitive == GRASP else None,
         }
         return self._obs(), reward, terminated, truncated, info

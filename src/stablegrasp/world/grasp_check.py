@@ -16,7 +16,12 @@ best sensible top-down action is computed from ground truth:
 part's drift (mm) and rotation (degrees) in the gripper frame, how far pushes moved the part (cm) and
 how many primitives were refused.
 
-    python -m stablegrasp.world.grasp_check --objects suspension [--trials 8] [--json FILE]
+``--clutter N`` asks the same of the target in N clutter scenes (seeds from ``CLUTTER_SEED_BASE``, a
+range nothing else uses): the oracle grasp on the scene as it is, and on the same scene with every
+neighbour taken out first. The difference is what the neighbours cost a well-aimed grasp, i.e. how
+far grasp success in clutter can rise without pushes that clear the target.
+
+    python -m stablegrasp.world.grasp_check --objects suspension [--trials 8] [--clutter 20] [--json FILE]
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ from stablegrasp.geometry.heightmap import HeightmapGrid, yaw_of_rotation
 
 PUSH_CLEARANCE_M = 0.02  # the push starts this far before the object's near side (closed fingers included)
 MAX_SEEDS = 2000  # scene seeds tried while looking for enough targets of every class
+CLUTTER_SEED_BASE = 700_000  # --clutter scenes: below training (1,000,000+) and calibration (900,000+)
 
 
 @dataclass
@@ -204,6 +210,43 @@ def run_check(cfg: ObjectSetConfig, trials: int, classes: list[str] | None = Non
     return reports
 
 
+def run_clutter_check(cfg: ObjectSetConfig, scenes: int) -> dict[str, dict[str, int]]:
+    """Oracle grasps on the target of ``scenes`` clutter scenes, as laid out and with the neighbours
+    taken out: {"clutter": outcome counts, "neighbours removed": outcome counts}."""
+    from stablegrasp.world.env import grasp_outcome
+    from stablegrasp.world.scenes import make_scene
+    from stablegrasp.world.sim import SimCell
+
+    cell = SimCell(cfg)
+    counts: dict[str, dict[str, int]] = {"clutter": {}, "neighbours removed": {}}
+    for seed in range(CLUTTER_SEED_BASE, CLUTTER_SEED_BASE + scenes):
+        with contextlib.redirect_stderr(io.StringIO()):
+            scene = make_scene(cfg, seed, "clutter")
+        for case, tally in counts.items():
+            cell.load_scene(scene)
+            target = scene.target_id
+            if case == "neighbours removed":
+                for o in cell.objects():
+                    if o.id != target:
+                        cell.remove_object(o.id)
+            com_x, com_y = cell.object_xy(target)
+            x, y, s = _aim(cell, cfg, com_x, com_y)
+            yaw = narrowest_yaw(world_vertices(cell, target, scene.objects[target].model)[:, :2], cfg.learning.rotations)
+            outcome = cell.grasp(x, y, cell.surface_z + max(s - cfg.primitive.grasp_depth_m, 0.0), yaw)
+            kind = grasp_outcome(outcome.executed, outcome.held_id, target, outcome.detected)
+            tally[kind] = tally.get(kind, 0) + 1
+    return counts
+
+
+def format_clutter(set_name: str, counts: dict[str, dict[str, int]]) -> str:
+    lines = ["| set | scene | grasps | held the target | outcomes |", "| --- | --- | --- | --- | --- |"]
+    for case, tally in counts.items():
+        n = sum(tally.values())
+        outcomes = ", ".join(f"{k} {v}" for k, v in sorted(tally.items(), key=lambda kv: -kv[1]))
+        lines.append(f"| {set_name} | {case} | {n} | {100 * tally.get('held_target', 0) / max(n, 1):.0f}% | {outcomes} |")
+    return "\n".join(lines)
+
+
 def format_table(set_name: str, reports: list[ClassReport]) -> str:
     """A Markdown table of the reports."""
 
@@ -233,11 +276,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--classes", nargs="+", help="only these classes (e.g. a few ycb objects)")
     parser.add_argument("--seed", type=int, default=0, help="first scene seed")
     parser.add_argument("--no-push", action="store_true", help="grasps only")
+    parser.add_argument("--clutter", type=int, default=0, metavar="N",
+                        help="also grasp the target of N clutter scenes, as laid out and with its neighbours taken out")
     parser.add_argument("--json", help="write the per-class summaries here")
     args = parser.parse_args(argv)
     try:
-        if args.trials < 1:
-            raise UserError("--trials must be >= 1")
+        if args.trials < 1 or args.clutter < 0:
+            raise UserError("--trials must be >= 1 and --clutter >= 0")
         results = {}
         for objects in args.objects:
             cfg = load_config(objects)
@@ -247,6 +292,10 @@ def main(argv: list[str] | None = None) -> int:
                 for reason in r.refusals:
                     print(f"  {cfg.name}/{r.object_class} refused: {reason}")
             results[cfg.name] = [r.summary() for r in reports]
+            if args.clutter:
+                counts = run_clutter_check(cfg, args.clutter)
+                print(format_clutter(cfg.name, counts), flush=True)
+                results[f"{cfg.name}/clutter"] = counts
         if args.json:
             write_json(args.json, results)
     except UserError as exc:

@@ -36,6 +36,7 @@ class GraspOutcome:
     drift_xy_m: np.ndarray = field(default_factory=lambda: np.zeros(2))  # Δx, Δy of the held object, TCP frame
     rotation_rad: float = 0.0  # Δq: rotation angle of the held object in the TCP frame
     lifted_ids: tuple[int, ...] = ()  # every object that rose with the gripper
+    detected: bool = False  # the fingers stopped on something when they closed
 
 
 @dataclass(frozen=True)
@@ -179,7 +180,7 @@ class SimCell:
             rotation = float(np.arccos(np.clip((np.trace(turn) - 1.0) / 2.0, -1.0, 1.0)))
             self.remove_object(held)
         self._return_home()
-        return GraspOutcome(True, None, held, drift, rotation, lifted)
+        return GraspOutcome(True, None, held, drift, rotation, lifted, result.object_detected)
 
     def push(self, x: float, y: float, z: float, yaw: float) -> PushOutcome:
         result = primitives.push(self.arm, x, y, z, yaw, self.cfg.primitive)

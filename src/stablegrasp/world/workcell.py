@@ -19,6 +19,7 @@ from typing import Callable
 import numpy as np
 
 from stablegrasp.errors import UserError
+from stablegrasp.geometry.heightmap import SurfaceBounds
 from stablegrasp.perception.detect import Detection, perceive, side_image_size
 from stablegrasp.planning.motion import plan_joint_path
 from stablegrasp.planning.task import GraspResult
@@ -90,6 +91,10 @@ class SimWorkcell:
     @property
     def surface_z(self) -> float:
         return self.sim.surface_z
+
+    @property
+    def surface_bounds(self) -> SurfaceBounds | None:
+        return self.sim.surface_bounds
 
     def look(self) -> list[Detection]:
         self._move_to(self.sim.home)  # out of the side camera's view, as in its reference image

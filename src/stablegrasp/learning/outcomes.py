@@ -1,0 +1,88 @@
+"""What a run's training grasps came to: ``python -m stablegrasp.learning.outcomes RUN_DIR [--last N]``.
+
+Reads ``actions.jsonl`` (plain or gzipped) and prints, for the last N grasps in clutter (phase 2), how
+many held the target, held a neighbour, closed on nothing, dropped what they closed on, or were
+refused (and why), with the median distance of each kind's pixel from the heightmap's centre (the
+target's place) and its median Q. Lines from before a log carried ``grasp_outcome`` are classified
+from ``target_held``, ``held_id`` and ``refused`` (an empty grasp then counts as closed on nothing).
+The push share and the greedy share of the same window come last.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gzip
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def read_log(path: Path) -> list[dict]:
+    opener = gzip.open if path.suffix == ".gz" else open
+    with opener(path, "rt") as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
+def outcome_of(line: dict) -> str:
+    if line.get("grasp_outcome"):
+        return line["grasp_outcome"]
+    if line["refused"]:
+        return "refused"
+    if line["target_held"]:
+        return "held_target"
+    return "held_neighbour" if line["held_id"] is not None else "closed_on_nothing"
+
+
+def summarise_log(lines: list[dict], pixels: int, last: int = 400) -> dict:
+    """Outcome counts, median centre distance (px) and median Q of the last ``last`` phase-2 grasps,
+    all of them and the greedy ones alone."""
+    clutter = [line for line in lines if line["phase"] == 2]
+    grasps = [line for line in clutter if line["primitive"] == "grasp"][-last:]
+    window = clutter[-max(1, len(grasps) * 3):] if grasps else clutter
+    return {
+        "grasps": len(grasps),
+        "outcomes": _outcomes(grasps, pixels),
+        "greedy_outcomes": _outcomes([line for line in grasps if not line["explored"]], pixels),
+        "refusals": _count(line["refused"].split("(")[0].strip() for line in grasps if line["refused"]),
+        "push_share": float(np.mean([line["primitive"] == "push" for line in window])) if window else None,
+        "explored_share": float(np.mean([line["explored"] for line in window])) if window else None,
+    }
+
+
+def _outcomes(grasps: list[dict], pixels: int) -> dict:
+    centre = (pixels - 1) / 2.0
+    kinds: dict[str, dict] = {}
+    for line in grasps:
+        kind = outcome_of(line)
+        entry = kinds.setdefault(kind, {"count": 0, "distance_px": [], "q": []})
+        entry["count"] += 1
+        entry["distance_px"].append(float(np.hypot(line["pixel"][0] - centre, line["pixel"][1] - centre)))
+        entry["q"].append(line["q"])
+    return {k: {"count": v["count"], "median_distance_px": round(float(np.median(v["distance_px"])), 1),
+                "median_q": round(float(np.median(v["q"])), 3)} for k, v in sorted(kinds.items(), key=lambda kv: -kv[1]["count"])}
+
+
+def _count(items) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for item in items:
+        out[item] = out.get(item, 0) + 1
+    return out
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(prog="python -m stablegrasp.learning.outcomes", description=__doc__.splitlines()[0])
+    p.add_argument("run", type=Path, help="run directory (settings.json, actions.jsonl[.gz])")
+    p.add_argument("--last", type=int, default=400, help="grasps in clutter to look at (default 400)")
+    args = p.parse_args(argv)
+    log = next((args.run / name for name in ("actions.jsonl", "actions.jsonl.gz") if (args.run / name).is_file()), None)
+    settings = args.run / "settings.json"
+    if log is None or not settings.is_file():
+        raise SystemExit(f"{args.run}: not a run directory (needs settings.json and actions.jsonl)")
+    pixels = json.loads(settings.read_text())["config"]["heightmap"]
+    n = int(round(pixels["size_m"] / pixels["resolution_m"]))
+    print(json.dumps(summarise_log(read_log(log), n, args.last), indent=2))
+
+
+if __name__ == "__main__":
+    main()
