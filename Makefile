@@ -35,11 +35,11 @@ test: $(STAMP)
 clean:
 	rm -rf $(VENV) runs
 
-# The numbers in the README (about an hour on two cores, the four sets in parallel; resumable: run
-# it again after a kill). Suspension, the headline and demo set, gets the larger budget (1000 vs 800).
+# The target-grasping table in the README: every set, ours and VPG, 3000 actions, 50 evaluation
+# episodes (about 20 minutes a run on one core; the sets run in parallel, so give it the cores or
+# the hours; resumable: run it again after a kill). Then scripts/publish_benchmark.sh.
 .PHONY: benchmark
 benchmark: $(STAMP)
-	$(BIN)/stablegrasp benchmark --out runs/benchmark --objects suspension --variants ours vpg --steps 1000 --episodes 60 & \
-	for set in blocks ycb teeth; do \
-	  $(BIN)/stablegrasp benchmark --out runs/benchmark --objects $$set --variants ours vpg --steps 800 --episodes 50 --quiet & \
+	for set in suspension teeth ycb blocks; do \
+	  $(BIN)/stablegrasp benchmark --out runs/benchmark --objects $$set --variants ours vpg --steps 3000 --episodes 50 --quiet & \
 	done; wait

@@ -16,8 +16,9 @@ With the default unit of 1 m (s in metres, the paper's literal eq. 5) the height
 0.06-0.2 (the set's tallest expected height): it decides where Q is flat -- early in training, or
 between equally good grasps -- and so still grasps a pile from the top, but it cannot overrule a
 learnt difference in Q. Dividing by max_height_m instead (the first shipped weights) added up to 1
-and pulled greedy grasps onto the highest point nearby: on ycb half the greedy grasps in training
-closed on nothing, a median 16 mm off the target's centre, at Q 0.5.
+and pulled greedy grasps onto the highest point nearby (the empty grasps of a ycb run lay a median
+16 mm off the target's centre); on those weights the metre scale alone moved grasp success from 51%
+to 56% of about 60 evaluation grasps (docs/diagnosis.md).
 
 VPG's rule: no gate and no prior; the primitive whose Q map has the larger maximum, at its argmax.
 Ablations switch the gate (then the larger maximum of the raw Q maps chooses the primitive) or the
@@ -82,7 +83,7 @@ def occupied_cells(heightmap: np.ndarray) -> np.ndarray:
 
 
 def grasp_scores(grasp_q: np.ndarray, heightmap: np.ndarray, rule: SelectionRule) -> np.ndarray:
-    """Q * AP + s~ (eq. 4, 5) with the prior, else Q itself; (R, N, N)."""
+    """max(Q, 0) * AP + s~ (eq. 4, 5) with the prior, else Q itself; (R, N, N)."""
     if not rule.action_prior:
         return grasp_q
     occupied = occupied_cells(heightmap)[None]
