@@ -121,17 +121,22 @@ def _aim(cell, cfg: ObjectSetConfig, x: float, y: float) -> tuple[float, float, 
     return float(cx), float(cy), float(heightmap[row, col])
 
 
+def oracle_grasp_pose(cell, cfg: ObjectSetConfig, target: int, model) -> tuple[float, float, float, float]:
+    """(x, y, z, yaw) of the oracle grasp on ``target`` in the scene as it stands: at the heightmap cell
+    of its centre of mass, across its narrowest yaw, at the height the env computes."""
+    com_x, com_y = cell.object_xy(target)
+    x, y, s = _aim(cell, cfg, com_x, com_y)
+    yaw = narrowest_yaw(world_vertices(cell, target, model)[:, :2], cfg.learning.rotations)
+    return x, y, cell.surface_z + max(s - cfg.primitive.grasp_depth_m, 0.0), yaw
+
+
 def check_grasp(cell, cfg: ObjectSetConfig, scene, report: ClassReport) -> None:
     """Load ``scene`` and run the oracle grasp on its target; add the outcome to ``report``."""
     cell.load_scene(scene)
     target = scene.target_id
-    model = scene.objects[target].model
-    com_x, com_y = cell.object_xy(target)
-    x, y, s = _aim(cell, cfg, com_x, com_y)
-    yaw = narrowest_yaw(world_vertices(cell, target, model)[:, :2], cfg.learning.rotations)
-    z = cell.surface_z + max(s - cfg.primitive.grasp_depth_m, 0.0)
+    pose = oracle_grasp_pose(cell, cfg, target, scene.objects[target].model)
     start, cpu = time.perf_counter(), time.process_time()
-    outcome = cell.grasp(x, y, z, yaw)
+    outcome = cell.grasp(*pose)
     report.grasp_wall_s.append(time.perf_counter() - start)
     report.grasp_cpu_s.append(time.process_time() - cpu)
     report.grasps += 1
@@ -229,10 +234,7 @@ def run_clutter_check(cfg: ObjectSetConfig, scenes: int) -> dict[str, dict[str, 
                 for o in cell.objects():
                     if o.id != target:
                         cell.remove_object(o.id)
-            com_x, com_y = cell.object_xy(target)
-            x, y, s = _aim(cell, cfg, com_x, com_y)
-            yaw = narrowest_yaw(world_vertices(cell, target, scene.objects[target].model)[:, :2], cfg.learning.rotations)
-            outcome = cell.grasp(x, y, cell.surface_z + max(s - cfg.primitive.grasp_depth_m, 0.0), yaw)
+            outcome = cell.grasp(*oracle_grasp_pose(cell, cfg, target, scene.objects[target].model))
             kind = grasp_outcome(outcome.executed, outcome.held_id, target, outcome.detected)
             tally[kind] = tally.get(kind, 0) + 1
     return counts
