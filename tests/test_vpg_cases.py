@@ -73,3 +73,12 @@ def test_a_case_without_a_goal_is_a_user_error(tmp_path):
 def test_missing_case_file_is_a_user_error(tmp_path):
     with pytest.raises(UserError, match="case file not found"):
         load_vpg_case(Path(tmp_path / "none.txt"), DEFAULT_MESH_DIR)
+
+
+def test_evaluate_finds_the_shipped_goals_when_none_are_given():
+    from stablegrasp.cli.evaluate import case_jobs
+    from stablegrasp.evaluation.evaluate import shipped_vpg_assets
+
+    case = shipped_vpg_assets() / "test-cases" / "test-10-obj-07.txt"
+    ((_, scene),) = list(case_jobs([case], None, None))
+    assert scene.meta["lines"][scene.target_id] == read_goals(shipped_vpg_assets() / "goals.json")[case.name]

@@ -78,10 +78,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def case_jobs(cases: list[Path], mesh_dir: Path | None, goals: Path | None):
-    from stablegrasp.evaluation.evaluate import default_cases_dir
+    from stablegrasp.evaluation.evaluate import shipped_vpg_assets
     from stablegrasp.world.scenes import DEFAULT_MESH_DIR, load_vpg_case
 
-    goals = goals or default_cases_dir().parent / "goals.json"
+    goals = goals or shipped_vpg_assets() / "goals.json"
     for i, case in enumerate(cases):
         if not case.is_file():
             raise UserError(f"case file not found: {case}")

@@ -103,7 +103,8 @@ def report(cfg: ObjectSetConfig, agent: Agent, records: list[EpisodeRecord], **s
     }
 
 
-def default_cases_dir() -> Path:
+def shipped_vpg_assets() -> Path:
+    """The package's copy of VPG's data: ``objects/blocks/``, ``test-cases/``, ``goals.json``."""
     from stablegrasp.world.scenes import DEFAULT_MESH_DIR
 
-    return DEFAULT_MESH_DIR.parent / "test-cases"
+    return DEFAULT_MESH_DIR.parent.parent
