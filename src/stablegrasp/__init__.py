@@ -1,6 +1,6 @@
 """stablegrasp: grasp a chosen target out of clutter, pushing neighbours aside when needed.
 
-The data flow (see DESIGN.md): perception -> task planner -> motion planner -> wrist depth ->
+The data flow (README, "The method as implemented"): perception -> task planner -> motion planner -> wrist depth ->
 heightmap -> entropy gate -> Q-networks with action prior -> primitive -> reward -> replay -> trainer.
 """
 

@@ -61,7 +61,7 @@ class EntropyConfig:
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """Grasp stability reward (paper eq. 3) in the units DESIGN.md fixes (cm and rad by default)."""
+    """Grasp stability reward (paper eq. 3) in the units :mod:`stablegrasp.learning.rewards` states (cm and rad by default)."""
 
     alpha: float = 0.5
     beta: float = 0.5

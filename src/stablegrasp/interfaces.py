@@ -1,4 +1,4 @@
-"""The three interfaces behind which the simulated and the real cell differ (DESIGN.md).
+"""The three interfaces behind which the simulated and the real cell differ.
 
 Heightmap, policy, planners and trainer only ever talk to these. Poses are 4x4 homogeneous matrices in
 the world frame (origin at the centre of the work surface, z up, metres); camera poses use OpenCV axes

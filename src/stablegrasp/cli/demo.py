@@ -6,7 +6,7 @@
 perception (side camera) -> task plan -> motion plan (OMPL) -> wrist heightmap -> push/grasp decision
 -> primitive -> check -> ... -> target grasped and placed. Writes into DIR: ``episode.gif`` (side view
 beside the latest decision), ``decision_NN.png`` per decision, and ``summary.json`` (or --json FILE):
-DESIGN.md's metrics over the targets pursued, each target's report, and, from the simulator's ground
+the metrics of :mod:`stablegrasp.evaluation.metrics` over the targets pursued, each target's report, and, from the simulator's ground
 truth, whether what the planner believed it held was the target.
 """
 

@@ -1,4 +1,4 @@
-"""`stablegrasp evaluate`: greedy episodes of a trained policy; DESIGN.md's metrics as JSON.
+"""`stablegrasp evaluate`: greedy episodes of a trained policy; the metrics of :mod:`stablegrasp.evaluation.metrics` as JSON.
 
     stablegrasp evaluate --objects SET --policy {pretrained,RUN_DIR,FILE} [--method {ours,vpg}]
                          [--episodes N] [--seed S] [--depth-noise l515] [--entropy-threshold NATS]

@@ -91,7 +91,7 @@ def seeded_jobs(seeds: list[int]) -> Iterator[tuple[int, None]]:
 
 
 def report(cfg: ObjectSetConfig, agent: Agent, records: list[EpisodeRecord], **settings) -> dict:
-    """The JSON of an evaluation: DESIGN.md's metrics, the episodes, the settings, the version."""
+    """The JSON of an evaluation: the metrics of :mod:`stablegrasp.evaluation.metrics`, the episodes, the settings, the version."""
     return {
         **summarise(records),
         "object_set": cfg.name,

@@ -1,4 +1,4 @@
-"""The metrics of DESIGN.md, defined once: every JSON file and table computes them here.
+"""The metrics, defined once: every JSON file and table computes them here.
 
 An episode is one target with a budget of actions; it succeeds when the target is grasped, lifted and
 held within the budget. Rates carry their 95% Wilson score interval and the count they came from.
@@ -48,7 +48,7 @@ def rate(successes: int, n: int) -> dict[str, Any]:
 
 
 def summarise(episodes: Sequence[EpisodeRecord]) -> dict[str, Any]:
-    """The headline metrics of a list of episodes, under the names DESIGN.md fixes."""
+    """The headline metrics of a list of episodes, under the names every JSON file uses."""
     n = len(episodes)
     wins = [e for e in episodes if e.success]
     actions = sum(e.actions for e in episodes)

@@ -142,7 +142,7 @@ def heightmap_from_depth(
     surface_z: float = 0.0,
     surface: SurfaceBounds | None = None,
 ) -> np.ndarray:
-    """The target-centred heightmap of one depth image (DESIGN.md, "Heightmap")."""
+    """The target-centred heightmap of one depth image (the conventions of the module docstring)."""
     points = transform_points(depth_to_points(depth, intrinsics), world_T_camera)
     return grid.from_world_points(points, surface_z, surface)
 

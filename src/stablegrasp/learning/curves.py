@@ -7,7 +7,7 @@ from typing import Sequence
 
 import numpy as np
 
-WINDOW = 200  # DESIGN.md: sample efficiency is read off the rolling target success over 200
+WINDOW = 200  # sample efficiency (evaluation.metrics) is read off the rolling target success over 200
 
 
 def rolling_rate(events: Sequence[tuple[int, bool]], window: int = WINDOW) -> tuple[np.ndarray, np.ndarray]:

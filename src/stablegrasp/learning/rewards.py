@@ -1,4 +1,4 @@
-"""Reward functions, pluggable into :class:`stablegrasp.world.env.GraspEnv` (DESIGN.md, "The method").
+"""Reward functions, pluggable into :class:`stablegrasp.world.env.GraspEnv` (README, "The method as implemented").
 
 Ours:
   push   R = H(before) - H(after)                                         (eq. 2)

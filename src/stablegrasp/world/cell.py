@@ -1,6 +1,6 @@
 """The simulated work cell as an MjSpec: table, UR5e with a Robotiq 2F-85, cameras, bin, drop zone.
 
-Frames (DESIGN.md): world origin at the centre of the work surface, z up, metres. The table top is at
+Frames (:mod:`stablegrasp.geometry.heightmap`): world origin at the centre of the work surface, z up, metres. The table top is at
 z = 0; the work surface is about 0.5 x 0.6 m around the origin. The UR5e base stands on the table at
 ``ARM_BASE_XY`` (behind the work surface on -x), facing +x, so that top-down grasps over the whole
 surface and captures 0.45 m above it are reachable with the elbow up. The drop zone, a shallow tray
@@ -11,7 +11,7 @@ Robot models are the MuJoCo Menagerie UR5e and Robotiq 2F-85 from ``sscbirrt_ass
 except for the settings below; the gripper is attached at the UR5e's ``attachment_site`` (the flange)
 with ``MjSpec`` attach, its bodies prefixed ``gripper/``.
 
-Physics settings are those that made grasps hold (NOTES.md, re-measured with
+Physics settings are those that made grasps hold (measured with
 ``python -m stablegrasp.world.grasp_check``): 2 ms timestep, elliptic cones, impratio 10, Newton
 solver, implicitfast integrator, stiff finger coupling, finger actuator with kp 5000 and a ±15 force
 range (tendon units; about 130 N on each pad), near-rigid pad contacts (``PAD_SOLIMP``), gravity

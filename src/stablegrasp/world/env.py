@@ -1,7 +1,7 @@
 """A Gymnasium environment over the simulated cell: one target, a budget of push and grasp primitives.
 
 Observation: ``{"heightmap": (N, N) float32}``, metres above the work surface, centred on the
-target's current (x, y) (DESIGN.md "Heightmap"); N = ``cfg.heightmap.pixels``.
+target's current (x, y) (:mod:`stablegrasp.geometry.heightmap`); N = ``cfg.heightmap.pixels``.
 
 Action: ``(primitive, k, row, col)`` with primitive 0 = grasp, 1 = push, k the rotation index of
 ``cfg.learning.rotations`` and (row, col) a heightmap cell of the grid the observation was made on.

@@ -1,6 +1,6 @@
 """``SimCell``: the simulated work cell behind one small API (scene, ground truth, capture, primitives).
 
-World frame as DESIGN.md: origin at the centre of the work surface, z up, metres. ``z`` in ``grasp`` and
+World frame as :mod:`stablegrasp.geometry.heightmap` states: origin at the centre of the work surface, z up, metres. ``z`` in ``grasp`` and
 ``push`` is the world height of the TCP, the fingertip midpoint with the fingers closed (for a grasp the
 lowest point the fingertips reach; how high the open tips stand is in ``world.primitives``).
 

@@ -1,6 +1,6 @@
 """Object models into a MuJoCo spec: free bodies with convex collision parts, and a plain table.
 
-Contact and solver settings are the ones measured to make grasps hold (NOTES.md): condim 4,
+Contact and solver settings are the ones measured to make grasps hold (``python -m stablegrasp.world.grasp_check``): condim 4,
 solref 0.005 1, solimp 0.95 0.99 0.001, 2 ms timestep, elliptic cones, impratio 10, Newton solver,
 implicitfast integrator. Sliding friction 0.5 (steel, wood or enamel on a table or on each other:
 0.3-0.6); with 1.0 a part pushed at its side by a finger pad (friction 1.5) jammed against the table
@@ -29,7 +29,7 @@ TABLE_RGBA = (0.55, 0.55, 0.52, 1.0)
 
 
 def configure_physics(spec: mujoco.MjSpec) -> None:
-    """Solver options under which held and resting objects stay put (NOTES.md)."""
+    """Solver options under which held and resting objects stay put (see the module docstring)."""
     spec.option.timestep = 0.002
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 10.0
