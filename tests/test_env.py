@@ -42,6 +42,7 @@ class FakePush:
 
 class FakeCell:
     surface_z = 0.0
+    surface_bounds = None  # a table
     reach_m = 0.4  # the wrist camera reaches above points this close to the centre
 
     def __init__(self, cfg, *, refuse: bool = False) -> None:

@@ -15,6 +15,7 @@ class ScriptedCell:
     """Objects as (class, xy); each grasp lifts the object named by the next script entry (or none)."""
 
     surface_z = 0.0
+    surface_bounds = None  # a table
 
     def __init__(self, objects, script):
         self.objects = dict(enumerate(objects))

@@ -14,13 +14,13 @@ from tqdm import tqdm
 
 from stablegrasp import __version__
 from stablegrasp.config import ObjectSetConfig, config_to_dict
-from stablegrasp.evaluation.metrics import EpisodeRecord, refusal_kind, summarise
+from stablegrasp.evaluation.metrics import EpisodeRecord, summarise
 from stablegrasp.learning.rewards import make_reward
 from stablegrasp.learning.trainer import TRAIN_SEED_BASE
 from stablegrasp.policy.agent import Agent
 from stablegrasp.policy.repeat import RepeatGuard
 from stablegrasp.policy.selection import GRASP
-from stablegrasp.world.env import GraspEnv, named_depth_noise
+from stablegrasp.world.env import GraspEnv, named_depth_noise, refusal_kind
 from stablegrasp.world.objects.model import Scene
 
 

@@ -7,6 +7,7 @@ held within the budget. Rates carry their 95% Wilson score interval and the coun
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -63,22 +64,9 @@ def summarise(episodes: Sequence[EpisodeRecord]) -> dict[str, Any]:
         "push_ratio": sum(e.pushes for e in episodes) / actions if actions else None,
         "in_hand_drift_mm": float(np.mean(drift)) if drift else None,
         "in_hand_rotation_deg": float(np.mean(rot)) if rot else None,
-        "grasp_outcomes": _total(e.grasp_outcomes for e in episodes),
-        "refusals": _total(e.refusals for e in episodes),
+        "grasp_outcomes": dict(sum((Counter(e.grasp_outcomes) for e in episodes), Counter()).most_common()),
+        "refusals": dict(sum((Counter(e.refusals) for e in episodes), Counter()).most_common()),
     }
-
-
-def _total(counts: Any) -> dict[str, int]:
-    total: dict[str, int] = {}
-    for c in counts:
-        for key, n in c.items():
-            total[key] = total.get(key, 0) + n
-    return dict(sorted(total.items(), key=lambda kv: -kv[1]))
-
-
-def refusal_kind(reason: str) -> str:
-    """A refusal reason without its coordinates, so that like refusals count together."""
-    return reason.split("(")[0].split("[")[0].strip()
 
 
 def sample_efficiency(

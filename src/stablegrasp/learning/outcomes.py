@@ -11,11 +11,14 @@ The push share and the greedy share of the same window come last.
 from __future__ import annotations
 
 import argparse
+from collections import Counter
 import gzip
 import json
 from pathlib import Path
 
 import numpy as np
+
+from stablegrasp.world.env import refusal_kind
 
 
 def read_log(path: Path) -> list[dict]:
@@ -44,7 +47,7 @@ def summarise_log(lines: list[dict], pixels: int, last: int = 400) -> dict:
         "grasps": len(grasps),
         "outcomes": _outcomes(grasps, pixels),
         "greedy_outcomes": _outcomes([line for line in grasps if not line["explored"]], pixels),
-        "refusals": _count(line["refused"].split("(")[0].strip() for line in grasps if line["refused"]),
+        "refusals": dict(Counter(refusal_kind(line["refused"]) for line in grasps if line["refused"]).most_common()),
         "push_share": float(np.mean([line["primitive"] == "push" for line in window])) if window else None,
         "explored_share": float(np.mean([line["explored"] for line in window])) if window else None,
     }
@@ -61,13 +64,6 @@ def _outcomes(grasps: list[dict], pixels: int) -> dict:
         entry["q"].append(line["q"])
     return {k: {"count": v["count"], "median_distance_px": round(float(np.median(v["distance_px"])), 1),
                 "median_q": round(float(np.median(v["q"])), 3)} for k, v in sorted(kinds.items(), key=lambda kv: -kv[1]["count"])}
-
-
-def _count(items) -> dict[str, int]:
-    out: dict[str, int] = {}
-    for item in items:
-        out[item] = out.get(item, 0) + 1
-    return out
 
 
 def main(argv: list[str] | None = None) -> None:

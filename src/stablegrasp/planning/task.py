@@ -237,7 +237,7 @@ class TaskPlanner:
 
     def _act(self, heightmap: np.ndarray, grid: HeightmapGrid, report: TargetReport,
              excluded: Sequence[Decision]) -> tuple[StepRecord, Decision]:
-        feasible = fixture_clear(grid, getattr(self.cell, "surface_bounds", None), self.agent.rotations,
+        feasible = fixture_clear(grid, self.cell.surface_bounds, self.agent.rotations,
                                  self.cfg.primitive.push_length_m)
         action = self.agent.act(heightmap, excluded=excluded, feasible=feasible)
         d = action.decision

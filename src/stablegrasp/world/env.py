@@ -69,6 +69,11 @@ def grasp_outcome(executed: bool, held_id: int | None, target_id: int, detected:
     return "dropped" if detected else "closed_on_nothing"
 
 
+def refusal_kind(reason: str) -> str:
+    """A refusal reason without its coordinates, so that like refusals count together."""
+    return reason.split("(")[0].split("[")[0].strip()
+
+
 class GraspEnv(gym.Env):
     metadata = {"render_modes": []}
 
@@ -165,8 +170,7 @@ class GraspEnv(gym.Env):
     def action_mask(self) -> np.ndarray | None:
         """(2, R, N, N) mask of the actions on the current observation that the cell's fixtures leave
         room for (:func:`stablegrasp.geometry.feasibility.fixture_clear`); None when all are."""
-        bounds = getattr(self.sim, "surface_bounds", None)
-        return fixture_clear(self._grid, bounds, self.cfg.learning.rotations, self.cfg.primitive.push_length_m)
+        return fixture_clear(self._grid, self.sim.surface_bounds, self.cfg.learning.rotations, self.cfg.primitive.push_length_m)
 
     def pose_of(self, primitive: int, k: int, row: int, col: int) -> tuple[float, float, float, float]:
         """World pose (x, y, z, yaw) of an action on the current observation (:mod:`stablegrasp.policy.action`)."""
