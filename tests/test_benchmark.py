@@ -41,3 +41,19 @@ def test_collect_builds_one_table_from_every_set(tmp_path):
     assert set(results["sets"]) == {"suspension", "ycb"}
     table = (tmp_path / "results.md").read_text()
     assert "| suspension | vpg | 15 | 100.0%" in table and "| ycb | vpg |" in table
+
+
+def test_a_benchmark_run_draws_its_greedy_curve_on_its_own_seeds(tmp_path):
+    from stablegrasp.config import load_config
+    from stablegrasp.evaluation.benchmark import VARIANTS, run_benchmark
+    from stablegrasp.evaluation.evaluate import CURVE_SEED_BASE
+    from test_env import make_env
+
+    cfg = load_config("suspension").replace(**{"learning.checkpoint_every": 4, "learning.replay_capacity": 64})
+    results = run_benchmark([cfg], [VARIANTS["vpg"]], tmp_path, steps=4, episodes=2, progress=False,
+                            make_env=make_env, eval_every=2, eval_episodes=3)
+    row = results["sets"]["suspension"]["variants"]["vpg"]
+    assert [p["step"] for p in row["greedy_curve"]] == [2, 4] and row["converged"] is False
+    assert all(p["episodes"] == 3 and p["seeds"] == f"{CURVE_SEED_BASE}..{CURVE_SEED_BASE + 2}" for p in row["greedy_curve"])
+    assert results["sets"]["suspension"]["eval_every"] == 2
+    assert (tmp_path / "suspension" / "greedy_curves.png").stat().st_size > 0

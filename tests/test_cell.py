@@ -125,7 +125,7 @@ def test_a_capture_casts_only_the_rays_that_reach_the_heightmap(cell: SimCell) -
     full = cell.camera.capture()
     grid = HeightmapGrid(cell.cfg.heightmap, (0.0, 0.0))
     whole = heightmap_from_depth(full, cell.camera.intrinsics, pose, grid, cell.surface_z, cell.surface_bounds)
-    assert np.array_equal(heightmap, whole) and heightmap.max() > 0.1  # the tall box reaches in over the edge
+    assert np.array_equal(heightmap, whole, equal_nan=True) and np.nanmax(heightmap) > 0.1  # the tall box reaches in over the edge
     cast = depth > 0
     assert 0.1 < cast.mean() < 0.8 and np.all(full[cast] == depth[cast])
 

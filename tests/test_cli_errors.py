@@ -64,3 +64,22 @@ def test_cuda_without_cuda_is_one_line(capsys, tmp_path):
     err = capsys.readouterr().err.strip()
     assert "--device cuda: no CUDA device here" in err and len(err.splitlines()) == 1
     assert not (tmp_path / "x").exists()  # refused before the run directory was made
+
+
+def test_output_paths_are_checked_before_the_work(tmp_path, capsys):
+    from stablegrasp.cli.main import main
+
+    a_file = tmp_path / "file.txt"
+    a_file.write_text("x")
+    cases = [
+        (["evaluate", "--objects", "suspension", "--policy", "pretrained", "--json", str(tmp_path)], "a folder, not a file"),
+        (["evaluate", "--objects", "suspension", "--policy", "pretrained", "--json", str(a_file / "x.json")], "is a file, not a folder"),
+        (["calibrate-entropy", "--objects", "suspension", "--json", "/proc/c.json"], "not writable"),
+        (["train", "--objects", "suspension", "--method", "vpg", "--out", str(a_file)], "a file, not a folder"),
+        (["scene", "--objects", "suspension", "--save", str(tmp_path / ("n" * 300 + ".png"))], "longer than 255"),
+        (["scene", "--objects", "suspension", "--save", str(tmp_path / "picture")], "give a .png file name"),
+    ]
+    for argv, message in cases:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, (argv, err)

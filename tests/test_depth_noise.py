@@ -103,13 +103,17 @@ def test_heightmap_correct_with_holes_zeros_and_nans():
     holed[(bad >= 0.25) & (bad < 0.3)] = -1.0
     holed[100:120, 140:160] = 0.0  # a large hole over a quarter of the box
     hm = heightmap_from_depth(holed, INTR, WORLD_T_CAMERA, grid)
-    assert np.all(np.isfinite(hm)) and hm.min() >= 0
-    # Every cell is the clean value or empty: holes never invent or shift heights.
-    assert np.all((np.abs(hm - clean) < 1e-6) | (hm == 0))
-    assert (hm[box] > 0).mean() > 0.5
+    known = np.isfinite(hm)
+    assert hm[known].min() >= 0
+    # A cell is the clean value or unknown: holes never invent heights, nor read as bare table. Only
+    # the box's rim may differ, where a hole tips the 3x3 median from one side of the edge to the other.
+    differs = known & (np.abs(np.where(known, hm, 0) - clean) > 1e-6)
+    assert differs.sum() <= 0.1 * box.sum()
+    assert (known & box).mean() / box.mean() > 0.5
+    assert (~known & box).any()  # the large hole
 
     noisy = apply_depth_noise(depth, rng, "l515")
     hm_noisy = heightmap_from_depth(noisy, INTR, WORLD_T_CAMERA, grid)
-    seen = box & (hm_noisy > 0)
+    seen = box & (np.nan_to_num(hm_noisy) > 0)
     assert seen.mean() / box.mean() > 0.9
     assert np.median(np.abs(hm_noisy[seen] - BOX_H)) < 0.003

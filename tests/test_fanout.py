@@ -94,3 +94,16 @@ def test_benchmark_runs_as_ray_tasks_and_resumes_without_redoing(ray_cluster, cf
     again = bench(workers=0)  # finished runs and evaluations are reused, not redone
     assert {name: path.stat().st_mtime_ns for name, path in evaluations.items()} == written
     assert again["sets"] == results["sets"]
+
+
+def test_a_dead_local_ray_is_one_line_that_says_the_command_resumes(monkeypatch):
+    import ray
+    from ray.exceptions import LocalRayletDiedError
+
+    def dead(ref):
+        raise LocalRayletDiedError()
+
+    monkeypatch.setattr(ray, "wait", lambda refs, num_returns: ([refs[0]], refs[1:]))
+    monkeypatch.setattr(ray, "get", dead)
+    with pytest.raises(UserError, match="^job 0: this machine's Ray stopped .* run the same command again to resume$"):
+        list(fan_out([0, 1], lambda job, slot: f"ref {job}", slots=2, label=lambda job: f"job {job}"))

@@ -57,3 +57,19 @@ def test_what_the_mask_clears_the_arm_accepts(seed):
         sim.arm.teleport(start)
         above, bottom = (primitives.top_down_pose(x, y, sim.surface_z + dz, yaw) for dz in (0.2, 0.0))
         assert sim.arm.check_linear([above, bottom, above]) is None, (k, row, col)
+
+
+def test_no_action_starts_on_an_unknown_cell_and_its_height_is_the_highest_seen():
+    from stablegrasp.geometry.feasibility import action_mask
+    from stablegrasp.geometry.heightmap import height_at
+
+    cfg = load_config("suspension")
+    n = cfg.heightmap.pixels
+    grid = grid_at(cfg, 0, 0)
+    hm = np.zeros((n, n), np.float32)
+    assert action_mask(hm, grid, None, R, 0.1) is None
+    hm[3, 4], hm[7, 7] = np.nan, 0.04
+    mask = action_mask(hm, grid, None, R, 0.1)
+    assert not mask[:, :, 3, 4].any() and mask.sum() == 2 * R * (n * n - 1)
+    assert height_at(hm, 3, 4) == pytest.approx(0.04) and height_at(hm, 7, 7) == pytest.approx(0.04)
+    assert height_at(np.full((4, 4), np.nan), 0, 0) == 0.0

@@ -50,11 +50,16 @@ def test_run_without_devices_one_line_exit_2(tmp_path, capsys):
 
     Agent(load_config("suspension")).save(tmp_path / "weights.pt")
     save_hand_eye(tmp_path / "hand_eye.yaml", HandEyeResult(TRUE_X, "park", np.zeros(3), np.zeros(3)), 3)
-    args = ["real", "run", "--dry-run", "--config", str(_cell(tmp_path)), "--policy", str(tmp_path / "weights.pt")]
+    args = ["real", "run", "--dry-run", "--config", str(_cell(tmp_path)), "--policy", str(tmp_path / "weights.pt"),
+            "--out", str(tmp_path / "out")]
     assert main(args) == 2
     assert "cannot reach the Robotiq URCap" in _one_error_line(capsys)
     assert main(args + ["--target", "cap"]) == 2
     assert "--target-xy" in _one_error_line(capsys)
+    # Checked before any device opens: the messages are the check's, not "cannot reach".
+    for xy in (["nan", "inf"], ["100", "-100"]):
+        assert main(args + ["--target-xy", *xy]) == 2
+        assert "inside the workspace" in _one_error_line(capsys)
 
 
 @pytest.mark.parametrize(
@@ -68,6 +73,9 @@ def test_run_without_devices_one_line_exit_2(tmp_path, capsys):
         ({"robot": {"ip": "1.2.3.4", "speed": 1}}, "unknown setting 'speed'"),
         ({"robot": {}}, "robot.ip is required"),
         ({"robot": {"ip": "1.2.3.4"}, "surface_xy_m": [0.1, -0.1, -0.1, 0.1]}, "surface_xy_m must be"),
+        ({"robot": {"ip": "1.2.3.4", "workspace_min": [float("nan"), 0, 0]}}, r"workspace_min\[0\] must be a finite number"),
+        ({"robot": {"ip": "1.2.3.4", "base_pose": [0, 0, 0, float("inf"), 0, 0]}}, "must be a finite number"),
+        ({"robot": {"ip": "1.2.3.4", "place_pose": [2.0, 0, 0.2, 3.14, 0, 0]}}, "place_pose .* outside the workspace"),
     ],
 )
 def test_cell_settings_errors_name_file_and_key(tmp_path, sections, message):

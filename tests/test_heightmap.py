@@ -46,7 +46,7 @@ def test_pixel_world_round_trip_and_marker():
     # +x is +column, +y is +row: a marker 10 cells right and 3 down of the centre
     hm = GRID.from_world_points(np.array([[0.1 + 10.5 * 0.004, -0.05 + 3.5 * 0.004, 0.03]]), 0.0)
     assert hm[GRID.pixels // 2 + 3, GRID.pixels // 2 + 10] == pytest.approx(0.03)
-    assert np.count_nonzero(hm) == 1
+    assert np.isfinite(hm).sum() == 1  # every other cell saw nothing: unknown, not table
 
 
 def test_box_height_and_footprint_from_depth():
@@ -64,13 +64,15 @@ def test_box_height_and_footprint_from_depth():
 
 
 def test_invalid_depth_pixels_are_ignored():
-    intr = Intrinsics.from_fov(64, 48, 70.0, 55.0)
-    depth = np.full((48, 64), 0.40)
-    depth[:10] = np.nan
-    depth[10:20] = 0.0
+    intr = Intrinsics.from_fov(320, 240, 70.0, 55.0)
+    depth = np.full((240, 320), 0.40)
+    depth[:50] = np.nan
+    depth[50:100] = 0.0
     hm = heightmap_from_depth(depth, intr, looking_down(0.45), GRID)
-    assert np.nanmax(hm) == pytest.approx(0.05, abs=1e-5)
-    assert np.isfinite(hm).all()
+    known = np.isfinite(hm)
+    assert hm[known] == pytest.approx(0.05, abs=1e-5)
+    # The cells that only the invalid pixels saw are unknown, not 0 (bare table).
+    assert (~known).all(axis=1).sum() > 10 and known.all(axis=1).sum() > 10
 
 
 def test_points_beyond_the_surface_bounds_are_left_out():
@@ -78,8 +80,35 @@ def test_points_beyond_the_surface_bounds_are_left_out():
     points = np.array([[0.01, 0.01, 0.02], [0.04, 0.0, 0.09]])  # an object, and a wall's top
     full = grid.from_world_points(points, 0.0)
     bounded = grid.from_world_points(points, 0.0, SurfaceBounds((-0.03, 0.03), (-0.03, 0.03)))
-    assert full.max() == pytest.approx(0.09) and bounded.max() == pytest.approx(0.02)
-    assert np.count_nonzero(bounded) == 1
+    assert np.nanmax(full) == pytest.approx(0.09) and np.nanmax(bounded) == pytest.approx(0.02)
+    assert np.nansum(bounded > 0) == 1
+    x, y = grid.pixel_to_world(*np.meshgrid(np.arange(10), np.arange(10), indexing="ij"))
+    outside = ~SurfaceBounds((-0.03, 0.03), (-0.03, 0.03)).contains(x, y)
+    assert (bounded[outside] == 0).all()  # fixture: known, and not scene
+
+
+def test_a_cell_reads_the_mean_of_its_points_and_a_lone_spike_is_filtered():
+    grid = HeightmapGrid(HeightmapConfig(size_m=0.05, resolution_m=0.01), (0.0, 0.0))
+    centres = np.stack(np.meshgrid((np.arange(5) - 2) * 0.01, (np.arange(5) - 2) * 0.01, indexing="xy"), -1).reshape(-1, 2)
+    rng = np.random.default_rng(0)
+    # 50 points per cell of a table seen with 1.5 mm noise: the highest of them sits 3-4 mm up.
+    points = np.concatenate([np.column_stack([np.repeat(centres, 50, 0), rng.normal(0, 0.0015, 25 * 50)])])
+    hm = grid.from_world_points(points, 0.0)
+    assert np.abs(hm).max() < 0.001
+    spike = np.concatenate([points, [[0.0, 0.0, 0.03]] * 200])  # one cell of flying pixels
+    assert grid.from_world_points(spike, 0.0)[2, 2] < 0.002
+
+
+def test_a_hole_between_camera_pixels_is_filled_and_a_shadow_stays_unknown():
+    grid = HeightmapGrid(HeightmapConfig(size_m=0.08, resolution_m=0.01), (0.0, 0.0))
+    rows, cols = np.meshgrid(np.arange(8), np.arange(8), indexing="ij")
+    seen = np.ones((8, 8), bool)
+    seen[2, 2] = False  # a hole
+    seen[4:8, 4:8] = False  # a shadow
+    x, y = grid.pixel_to_world(rows[seen], cols[seen])
+    hm = grid.from_world_points(np.column_stack([x, y, np.full(x.shape, 0.02)]), 0.0)
+    assert hm[2, 2] == pytest.approx(0.02)
+    assert np.isnan(hm[5:8, 5:8]).all() and np.isfinite(hm[:4]).all()
 
 
 def test_rotation_index_and_yaw():
@@ -103,6 +132,24 @@ def test_entropy_grows_with_clutter():
     assert heightmap_entropy(one, cfg) == pytest.approx(-(p * np.log(p) + (1 - p) * np.log(1 - p)))
 
 
+def test_entropy_and_change_leave_unknown_cells_out():
+    cfg = EntropyConfig(bins=32, max_height_m=0.1)
+    one = np.zeros((80, 80), np.float32)
+    one[30:50, 30:50] = 0.04
+    shadowed = one.copy()
+    shadowed[60:, :] = np.nan  # read as table, a shadow would lower the share of the object
+    p = 400 / (6400 - 20 * 80)
+    assert heightmap_entropy(shadowed, cfg) == pytest.approx(-(p * np.log(p) + (1 - p) * np.log(1 - p)))
+    assert heightmap_entropy(np.full((8, 8), np.nan), cfg) == 0.0
+    from stablegrasp.config import RewardConfig
+    from stablegrasp.geometry.heightmap import heightmap_changed
+
+    assert not heightmap_changed(one, shadowed, RewardConfig())  # only what was seen in both counts
+    moved = shadowed.copy()
+    moved[30:50, 30:50] = 0.0
+    assert heightmap_changed(one, moved, RewardConfig())
+
+
 def test_proposed_threshold_sits_just_below_the_least_cluttered_scene():
     from stablegrasp.cli.calibrate_entropy import propose_threshold
 
@@ -111,3 +158,41 @@ def test_proposed_threshold_sits_just_below_the_least_cluttered_scene():
     # Overlapping distributions: among the best separations, the one nearest the clutter.
     threshold, accuracy = propose_threshold(np.array([0.1, 0.5, 0.95]), np.array([0.9, 1.0, 1.2]))
     assert accuracy == pytest.approx(5 / 6) and 0.95 < threshold < 1.0
+
+
+def test_depth_in_the_wrong_unit_or_empty_is_refused_with_one_line():
+    from stablegrasp.errors import UserError
+    from stablegrasp.geometry.heightmap import check_depth_units
+
+    metres = np.full((48, 64), 0.45, np.float32)
+    metres[:5] = 0.0  # some invalid pixels are normal
+    check_depth_units(metres, 0.45)
+    with pytest.raises(UserError, match="looks like millimetres"):
+        check_depth_units(metres * 1000, 0.45)
+    with pytest.raises(UserError, match="median is 45 where about 0.45 m"):
+        check_depth_units(metres * 100, 0.45)
+    for empty in (np.zeros((4, 4)), np.full((4, 4), np.nan)):
+        with pytest.raises(UserError, match="no valid pixel"):
+            check_depth_units(empty, 0.45)
+
+
+def test_a_frame_cropped_to_the_box_column_gives_the_same_heightmap():
+    intr = Intrinsics.from_fov(640, 360, 70.0, 55.0)
+    cam = looking_down(0.45)
+    depth = render_box_depth(intr, cam, np.array([0.06, -0.08, 0.0]), np.array([0.14, -0.04, 0.05]))
+    depth[::7, ::5] = 0.0  # dropouts
+    grid = HeightmapGrid(HeightmapConfig(size_m=0.12, resolution_m=0.002), center=(0.1, -0.05))
+    whole = heightmap_from_depth(depth, intr, cam, grid)
+    cropped = heightmap_from_depth(depth, intr, cam, grid, max_height_m=0.45 - 0.25)
+    assert np.array_equal(whole, cropped, equal_nan=True) and np.nanmax(whole) == pytest.approx(0.05, abs=1e-4)
+
+
+def test_bench_heightmap_times_a_real_frame_whole_and_cropped(tmp_path):
+    import json
+
+    from stablegrasp.cli.main import main
+
+    out = tmp_path / "hm.json"
+    assert main(["bench", "heightmap", "--objects", "teeth", "--repeats", "1", "--json", str(out)]) == 0
+    figures = json.loads(out.read_text())
+    assert figures["frame"] == [1280, 720] and figures["whole_frame_ms"] > 0 and figures["column_ms"] > 0

@@ -178,3 +178,120 @@ def test_outcome_summary_of_a_log_splits_greedy_grasps_and_old_lines():
     assert s["outcomes"]["closed_on_nothing"]["median_distance_px"] == pytest.approx(2.8, abs=0.05)
     assert s["refusals"] == {"path would hit the table or bin": 1}
     assert s["push_share"] == pytest.approx(0.25)
+
+
+def _point(target, n=50, grasp=None):
+    from stablegrasp.evaluation.metrics import wilson_interval
+
+    grasp = target if grasp is None else grasp
+    return {"target_success": target, "target_ci": list(wilson_interval(round(target * n), n)),
+            "grasp_success": grasp, "grasp_ci": list(wilson_interval(round(grasp * n), n))}
+
+
+def test_greedy_curve_converges_when_the_last_three_intervals_meet():
+    from stablegrasp.learning.curves import intervals_agree
+
+    assert not intervals_agree([_point(0.9), _point(0.9)])  # too few
+    assert intervals_agree([_point(0.1), _point(0.86), _point(0.9), _point(0.94)])
+    assert not intervals_agree([_point(0.5), _point(0.7), _point(0.9)])  # still rising
+    assert not intervals_agree([_point(0.9), _point(0.9, grasp=0.3), _point(0.9)])  # grasp success moved
+    assert not intervals_agree([_point(0.9), {**_point(0.9), "grasp_ci": None}, _point(0.9)])  # no grasp
+
+
+def test_greedy_curve_points_and_stop_at_convergence(cfg, tmp_path):
+    calls = []
+
+    def greedy_eval(agent):
+        calls.append(agent.nets.training)
+        return _point(0.8)
+
+    settings = TrainSettings(method="ours", steps=40, seed=2, eval_every=3, until_converged=True)
+    t = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r), greedy_eval=greedy_eval)
+    t.run(progress=False)
+    # Points at 3, 6, 9: three that agree end the run at step 9, not at the cap of 40.
+    assert [p["step"] for p in t.curve] == [3, 6, 9] and t.step == 9
+    saved = json.loads((tmp_path / "greedy_curve.json").read_text())
+    assert saved["converged"] and [p["step"] for p in saved["points"]] == [3, 6, 9]
+    assert (tmp_path / "greedy_curve.png").stat().st_size > 0
+    resumed = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r), greedy_eval=greedy_eval)
+    resumed.restore()
+    assert resumed.curve == t.curve and resumed.converged()
+    with pytest.raises(ValueError, match="greedy_eval"):
+        Trainer(cfg, TrainSettings(eval_every=3), tmp_path)
+
+
+def test_greedy_curve_without_convergence_ends_with_the_final_policy(cfg, tmp_path):
+    settings = TrainSettings(method="vpg", steps=7, seed=2, eval_every=3)
+    t = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r), greedy_eval=lambda agent: _point(0.5))
+    t.run(progress=False)
+    assert [p["step"] for p in t.curve] == [3, 6, 7]
+
+
+def test_train_command_refuses_a_greedy_curve_that_makes_no_sense(tmp_path, capsys):
+    base = ["train", "--objects", "suspension", "--method", "ours", "--out", str(tmp_path)]
+    assert main(base + ["--until-converged"]) == 2
+    assert "--eval-every" in capsys.readouterr().err
+    assert main(base + ["--eval-every", "-5"]) == 2
+    assert main(base + ["--eval-every", "10", "--eval-episodes", "0"]) == 2
+    assert "--eval-episodes" in capsys.readouterr().err
+
+
+def test_a_killed_run_leaves_nothing_that_resume_cannot_mend(cfg, tmp_path):
+    t = trainer(cfg, tmp_path, steps=5)
+    t.run(progress=False)
+    log = tmp_path / "actions.jsonl"
+    log.write_text(log.read_text() + '{"step": 6, "phase": ')  # a kill while a line was written
+    (tmp_path / ".checkpoint.pt.abc.tmp").write_bytes(b"half a checkpoint")  # a kill mid-write
+    (tmp_path / "weights.pt").write_bytes(b"")  # a kill between checkpoint and weights
+    b = trainer(cfg, tmp_path, steps=7)
+    b.restore()
+    assert [json.loads(line)["step"] for line in log.read_text().splitlines()] == [1, 2, 3, 4, 5]
+    assert (tmp_path / "weights.pt").stat().st_size > 0
+    b.run(progress=False)
+    assert not list(tmp_path.glob(".*.tmp"))
+    assert [json.loads(line)["step"] for line in log.read_text().splitlines()] == list(range(1, 8))
+    log.write_text('{"step": 1}\nnot json\n{"step": 2}\n')
+    with pytest.raises(UserError, match="line 2 is not an action record"):
+        trainer(cfg, tmp_path, steps=7).restore()
+
+
+def test_ctrl_c_saves_a_checkpoint_that_resumes(cfg, tmp_path, monkeypatch):
+    t = trainer(cfg, tmp_path, steps=20)
+    consume = t._consume
+
+    def interrupted(transition, log):
+        consume(transition, log)
+        if t.step == 3:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(t, "_consume", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        t.run(progress=False)
+    b = trainer(cfg, tmp_path, steps=20)
+    b.restore()
+    assert b.step == 3 and len(b.replay) == 3
+
+
+def test_a_rerun_without_resume_never_appends_to_an_earlier_runs_log(cfg, tmp_path, capsys):
+    t = trainer(cfg, tmp_path, steps=3)
+    t.run(progress=False)
+    assert (tmp_path / "checkpoint.pt").is_file()
+    (tmp_path / "checkpoint.pt").unlink()  # as if killed before any checkpoint: the log alone is left
+    assert main(["train", "--objects", "suspension", "--method", "ours", "--steps", "3", "--out", str(tmp_path)]) == 2
+    assert "already holds a run" in capsys.readouterr().err
+
+
+def test_vpg_two_phase_starts_with_grasps_on_the_target_alone(cfg, tmp_path):
+    settings = TrainSettings(method="vpg", steps=8, seed=2, two_phase=True)
+    t = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r))
+    assert t.phase == 1 and TrainSettings(method="vpg").phase1 is False and TrainSettings().phase1 is True
+    t.run(progress=False)
+    lines = _log(tmp_path)
+    assert lines[0]["phase"] == 1 and all(x["primitive"] == "grasp" for x in lines if x["phase"] == 1)
+    assert t.phase == 2  # phase 1 capped at 6 actions, as for ours
+    assert "(two phases)" in t._title()
+
+
+def test_two_phase_is_for_vpg(tmp_path, capsys):
+    assert main(["train", "--objects", "suspension", "--method", "ours", "--two-phase", "--out", str(tmp_path)]) == 2
+    assert "applies to --method vpg" in capsys.readouterr().err

@@ -113,7 +113,7 @@ def test_decision_time_and_shapes_for_the_real_size():
     hm = np.zeros((cfg.heightmap.pixels,) * 2, np.float32)
     push_q, grasp_q = agent.q_maps(hm)
     assert push_q.shape == grasp_q.shape == (cfg.learning.rotations, cfg.heightmap.pixels, cfg.heightmap.pixels)
-    assert agent.nets.parameter_count() == 235_106
+    assert agent.nets.parameter_count() == 235_618
 
 
 def test_exploration_with_the_prior_grasps_on_objects():
@@ -147,6 +147,31 @@ def test_weights_round_trip_and_bad_files(tmp_path):
         Agent.load(tmp_path / "bad.pt", cfg)
     with pytest.raises(UserError, match="no pretrained weights"):
         resolve_policy("pretrained", "my-own-set", "ours")
+    old_format = {**torch.load(tmp_path / "weights.pt", weights_only=True), "format": "stablegrasp-weights-1"}
+    torch.save(old_format, tmp_path / "old.pt")
+    with pytest.raises(UserError, match="before 0.4.0.*train again"):
+        Agent.load(tmp_path / "old.pt", cfg)
+
+
+def test_unknown_cells_are_their_own_channel_and_never_occupied():
+    net = RotatedQ(N, R, 0.1)
+    hm = np.zeros((N, N), np.float32)
+    hm[10:20, 10:20] = 0.05
+    shadow = hm.copy()
+    shadow[25:35, 5:15] = np.nan
+    ks = torch.arange(R)
+    x = net.canonical(torch.as_tensor(shadow), ks)
+    assert torch.isfinite(x).all()
+    # Rotation 0: channel 1 marks the shadow (inside the canvas's padding), and only it.
+    pad = (canvas_size(N) - N) // 2
+    assert x[0, 1, pad + 25:pad + 35, pad + 5:pad + 15].min() > 0.99 and x[0, 1].sum() == pytest.approx(100, abs=1)
+    assert x[0, 0, pad + 25:pad + 35, pad + 5:pad + 15].abs().max() == 0
+    q = net(torch.as_tensor(shadow), ks)
+    assert torch.isfinite(q).all() and not torch.allclose(q, net(torch.as_tensor(hm), ks))
+    from stablegrasp.policy.selection import occupied_cells
+
+    scores = grasp_scores(np.ones((R, N, N), np.float32), shadow, rule())
+    assert np.isfinite(scores).all() and not occupied_cells(shadow)[25:35, 5:15].any()
 
 
 @pytest.mark.parametrize("name", ["suspension", "teeth", "ycb", "blocks"])

@@ -1,11 +1,17 @@
 """``train --ray-address``: a tiny run on a Ray head this test starts on 127.0.0.1 and stops again.
 
-Its own module, so that no Ray session of another test lives while ``ray stop`` runs.
+The head gets a temporary directory of its own, and only the processes that name it are stopped:
+``ray stop`` would stop every Ray on the machine, a user's training included (it once killed a
+benchmark running beside the test suite).
 """
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import tempfile
+import time
 from pathlib import Path
 
 import pytest
@@ -14,10 +20,38 @@ RAY = Path(sys.executable).parent / "ray"
 PORT = 26379
 
 
+def _processes_naming(text: str) -> list[int]:
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if text.encode() in (entry / "cmdline").read_bytes():
+                    pids.append(int(entry.name))
+            except OSError:  # gone meanwhile
+                pass
+    return pids
+
+
+def _stop_head(temp_dir: str) -> None:
+    """Stop the Ray processes of the head started with ``temp_dir``, and only those."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        for pid in _processes_naming(temp_dir):
+            try:
+                os.kill(pid, sig)
+            except ProcessLookupError:
+                pass
+        for _ in range(50):
+            if not _processes_naming(temp_dir):
+                return
+            time.sleep(0.1)
+
+
 @pytest.mark.skipif(not RAY.is_file(), reason="needs the ray command beside this Python")
 def test_train_joins_a_ray_head_at_an_address(tmp_path):
+    temp_dir = tempfile.mkdtemp(prefix="sg-ray-", dir="/tmp")  # short: Ray's socket paths must fit
     subprocess.run([str(RAY), "start", "--head", "--node-ip-address=127.0.0.1", f"--port={PORT}", "--num-cpus=1",
-                    "--include-dashboard=false", "--disable-usage-stats"], check=True, capture_output=True, timeout=120)
+                    "--include-dashboard=false", "--disable-usage-stats", f"--temp-dir={temp_dir}"],
+                   check=True, capture_output=True, timeout=120)
     try:
         out = tmp_path / "run"
         done = subprocess.run(
@@ -29,4 +63,4 @@ def test_train_joins_a_ray_head_at_an_address(tmp_path):
         assert [line["step"] for line in lines] == [1, 2, 3, 4]
         assert (out / "weights.pt").is_file()
     finally:
-        subprocess.run([str(RAY), "stop"], capture_output=True, timeout=120)
+        _stop_head(temp_dir)

@@ -112,7 +112,7 @@ def test_a_cached_reset_is_the_fresh_reset_bit_for_bit(tmp_path, monkeypatch):
     assert builds == [SEED]
     assert fresh["step"][3]["executed"]  # the grasp ran, with contacts, and both cells saw the same
     for name in ("obs", "state", "side", "after", "qpos", "stepped"):
-        assert np.array_equal(fresh[name], cached[name]), name
+        assert np.array_equal(fresh[name], cached[name], equal_nan=True), name
     assert [n for n, a in fresh["data"].items() if not np.array_equal(a, cached["data"][n])] == []
     for name in ("classes", "bodies", "removed", "step"):
         assert fresh[name] == cached[name], name

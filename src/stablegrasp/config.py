@@ -1,9 +1,11 @@
 """Typed settings per object set, loaded from small YAML files and validated with one clear error.
 
 Each object set (``suspension``, ``teeth``, ``ycb``, ``blocks``) has ``configs/<set>.yaml`` inside the
-package. A user may pass their own YAML file instead of a set name; keys they leave out take the
-defaults of the dataclasses below. Every unknown key, wrong type or out-of-range value raises
-:class:`~stablegrasp.errors.UserError` naming the key, so a typo never silently falls back to a default.
+package; keys a set's file leaves out take the defaults of the dataclasses below. A user may pass
+their own YAML file instead of a set name, which starts from a set (``base: SET``) and changes only the
+keys it names, and ``--set section.key=value`` changes one key (:func:`load_config`). Every unknown
+key, wrong type, non-finite number or out-of-range value raises :class:`~stablegrasp.errors.UserError`
+naming the key, so a typo never silently falls back to a default.
 
 Units are SI (metres, radians, seconds) unless a field's comment says otherwise.
 """
@@ -11,16 +13,19 @@ Units are SI (metres, radians, seconds) unless a field's comment says otherwise.
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import yaml
 
 from stablegrasp.errors import UserError
+
+MAX_HEIGHTMAP_PIXELS = 512
 
 OBJECT_SETS = ("suspension", "teeth", "ycb", "blocks")
 
@@ -38,6 +43,9 @@ class HeightmapConfig:
 
     def validate(self) -> None:
         _positive(self, "size_m", "resolution_m")
+        if self.pixels > MAX_HEIGHTMAP_PIXELS:  # 16 rotations of a larger canvas would not fit in memory
+            raise UserError(f"heightmap.size_m / heightmap.resolution_m gives {self.pixels} pixels a side; "
+                            f"at most {MAX_HEIGHTMAP_PIXELS}")
         if abs(self.pixels * self.resolution_m - self.size_m) > 1e-6:
             raise UserError(
                 f"heightmap.size_m ({self.size_m}) must be a whole number of heightmap.resolution_m "
@@ -92,6 +100,11 @@ class CameraConfig:
 
     def validate(self) -> None:
         _positive(self, "width", "height", "hfov_deg", "vfov_deg", "capture_height_m", "max_range_m")
+        for name in ("hfov_deg", "vfov_deg"):
+            if getattr(self, name) >= 170:
+                raise UserError(f"camera.{name} must be < 170 degrees for a pinhole camera, not {getattr(self, name)}")
+        if max(self.width, self.height) > 8192:
+            raise UserError(f"camera.width and camera.height must be at most 8192 pixels")
 
 
 @dataclass(frozen=True)
@@ -124,7 +137,9 @@ class PrimitiveConfig:
 
     def validate(self) -> None:
         _positive(self, "push_length_m", "lift_height_m", "hold_s")
-
+        for name in ("push_height_m", "grasp_depth_m"):
+            if not 0 <= getattr(self, name) <= 0.1:
+                raise UserError(f"primitive.{name} must be 0 to 0.1 m, not {getattr(self, name)}")
 
 
 @dataclass(frozen=True)
@@ -159,8 +174,10 @@ class LearningConfig:
     def validate(self) -> None:
         _positive(self, "rotations", "learning_rate", "replay_capacity", "replay_batch", "checkpoint_every",
                   "prior_height_unit_m", "actor_sync_every")
-        if self.replay_ratio < 0:
-            raise UserError(f"learning.replay_ratio must be >= 0, not {self.replay_ratio}")
+        _positive(self, "phase1_window")
+        for name in ("replay_ratio", "epsilon_decay_steps", "phase1_max_steps"):
+            if getattr(self, name) < 0:
+                raise UserError(f"learning.{name} must be >= 0, not {getattr(self, name)}")
         if self.rotations % 2:
             raise UserError("learning.rotations must be even (grasps are symmetric under half a turn)")
         if not 0 <= self.discount < 1:
@@ -211,28 +228,80 @@ class ObjectSetConfig:
         return cfg
 
 
-def load_config(objects: str) -> ObjectSetConfig:
-    """The settings of an object set by name, or of a user's YAML file by path."""
-    if objects in OBJECT_SETS:
-        text = resources.files("stablegrasp.configs").joinpath(f"{objects}.yaml").read_text()
-        source = f"configs/{objects}.yaml"
-    elif objects.endswith((".yaml", ".yml")):
-        path = Path(objects)
-        if not path.is_file():
-            raise UserError(f"config file not found: {objects}")
-        text, source = path.read_text(), str(path)
-    else:
-        raise UserError(f"unknown object set {objects!r}; choose one of {', '.join(OBJECT_SETS)}")
-    try:
-        raw = yaml.safe_load(text) or {}
-    except yaml.YAMLError as exc:
-        line = getattr(getattr(exc, "problem_mark", None), "line", None)
-        where = f" line {line + 1}" if line is not None else ""
-        raise UserError(f"{source}{where}: not valid YAML") from None
+def load_config(objects: str, overrides: Sequence[str] = ()) -> ObjectSetConfig:
+    """The settings of an object set by name, or of a user's YAML file by path, with ``overrides``
+    (``section.key=value``, the value read as YAML) applied on top; validated as a whole.
+
+    A user's file says which set it starts from, ``base: SET``, and changes only the keys it names:
+    a file without a base would take the code's defaults for every key it leaves out (a 0.32 m box
+    where the set has 0.20 m), so it is refused.
+    """
+    raw, source = _raw_settings(objects)
+    for override in overrides:
+        key, sep, text = override.partition("=")
+        if not sep or not key.strip():
+            raise UserError(f"--set {override!r}: expected section.key=value")
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError:
+            raise UserError(f"--set {override!r}: the value is not valid YAML") from None
+        *sections, name = key.strip().split(".")
+        target = raw
+        for section in sections:
+            target = target.setdefault(section, {})
+            if not isinstance(target, dict):
+                raise UserError(f"--set {override!r}: {section} is not a section")
+        target[name] = value
+        source = f"{source} with --set"
     cfg = config_from_dict(raw, source)
     if cfg.name not in OBJECT_SETS:
         raise UserError(f"{source}: name must be one of {', '.join(OBJECT_SETS)}, not {cfg.name!r}")
     return cfg
+
+
+def _raw_settings(objects: str) -> tuple[dict[str, Any], str]:
+    """(plain settings, where they came from) of a set's name or a user's YAML file over its base."""
+    if objects in OBJECT_SETS:
+        return _parse_yaml(resources.files("stablegrasp.configs").joinpath(f"{objects}.yaml").read_text(),
+                           f"configs/{objects}.yaml"), f"configs/{objects}.yaml"
+    if not objects.endswith((".yaml", ".yml")):
+        raise UserError(f"unknown object set {objects!r}; choose one of {', '.join(OBJECT_SETS)}")
+    path = Path(objects)
+    if not path.is_file():
+        raise UserError(f"config file not found: {objects}")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise UserError(f"{objects}: not a text file (UTF-8 YAML expected)") from None
+    raw = _parse_yaml(text, objects)
+    base = raw.pop("base", None)
+    if base not in OBJECT_SETS:
+        raise UserError(f"{objects}: say which set it starts from with `base: SET` ({', '.join(OBJECT_SETS)}), "
+                        f"not {base!r}")
+    merged, _ = _raw_settings(base)
+    return _merged(merged, raw), objects
+
+
+def _parse_yaml(text: str, source: str) -> dict[str, Any]:
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        line = getattr(getattr(exc, "problem_mark", None), "line", None)
+        where = f" line {line + 1}" if line is not None else ""
+        raise UserError(f"{source}{where}: not valid YAML") from None
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise UserError(f"{source}: expected a mapping of settings")
+    return raw
+
+
+def _merged(base: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with ``changes`` laid over it, section by section."""
+    out = dict(base)
+    for key, value in changes.items():
+        out[key] = _merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
 
 
 def config_from_dict(raw: dict[str, Any], source: str = "config") -> ObjectSetConfig:
@@ -272,6 +341,8 @@ def _coerce(kind: Any, value: Any, key: str) -> Any:
     if isinstance(kind, types.UnionType):
         kind = next(k for k in typing.get_args(kind) if k is not type(None))
     if kind is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+        if not math.isfinite(value):
+            raise UserError(f"{key} must be a finite number, not {value!r}")
         return float(value)
     if kind is int and isinstance(value, int) and not isinstance(value, bool):
         return value

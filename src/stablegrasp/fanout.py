@@ -7,8 +7,10 @@
 environment between jobs, or nothing for plain tasks), and yields each result with the index of its
 job as it finishes; callers put results back in job order, so a parallel run returns what a serial
 one does. A job whose worker died (a crash, the OOM killer, a lost node) is redone once on a fresh
-slot, with a line on stderr; a second death of the same job stops the run. Ray itself starts and
-stops through :mod:`stablegrasp.cluster` (``ray_session``).
+slot, with a line on stderr; a second death of the same job stops the run. When this machine's Ray
+itself dies under the command (its raylet: ``ray stop`` run elsewhere, the OOM killer), nothing can
+be redone: one line says so, and that the same command resumes. Ray itself starts and stops through
+:mod:`stablegrasp.cluster` (``ray_session``).
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ def fan_out(
     it is, one line, not inside Ray's traceback.
     """
     import ray
-    from ray.exceptions import NodeDiedError, RayActorError, RayTaskError, WorkerCrashedError
+    from ray.exceptions import LocalRayletDiedError, NodeDiedError, RayActorError, RayTaskError, WorkerCrashedError
 
     waiting = deque((index, job, False) for index, job in enumerate(jobs))  # (index, job, redone)
     free = [new_slot() for _ in range(min(slots, len(waiting)))]
@@ -52,6 +54,9 @@ def fan_out(
         index, job, redone, slot = running.pop(ref)
         try:
             result = ray.get(ref)
+        except LocalRayletDiedError:
+            raise UserError(f"{label(job)}: this machine's Ray stopped under the command (its raylet died); "
+                            "what finished is kept: run the same command again to resume") from None
         except (RayActorError, WorkerCrashedError, NodeDiedError) as exc:
             if redone:
                 raise RuntimeError(f"{label(job)}: its Ray worker died twice ({type(exc).__name__}); stopping") from exc

@@ -13,6 +13,8 @@ import tempfile
 from pathlib import Path
 from typing import Any, BinaryIO, Callable
 
+from stablegrasp.errors import UserError
+
 
 def atomic_write(path: Path, write: Callable[[BinaryIO], None]) -> None:
     """Call ``write(f)`` on a temporary file beside ``path``, then rename it over ``path``."""
@@ -32,10 +34,50 @@ def atomic_write(path: Path, write: Callable[[BinaryIO], None]) -> None:
         raise
 
 
+NAME_MAX = 255  # bytes in one path component on Linux file systems
+
+
+def check_output(path: Path | None, flag: str, *, folder: bool = False) -> None:
+    """UserError unless ``path`` (a file, or with ``folder`` a directory) can be written: checked
+    before a command's work starts, so that no result is lost to a bad path after hours of work.
+    None passes (the option was not given)."""
+    if path is None:
+        return
+    path = Path(path)
+    if any(len(part.encode()) > NAME_MAX for part in path.parts):
+        raise UserError(f"{flag} {path}: a name in it is longer than {NAME_MAX} bytes")
+    if path.exists() and path.is_dir() != folder:
+        raise UserError(f"{flag} {path}: is {'a file' if folder else 'a folder'}, not {'a folder' if folder else 'a file'}")
+    existing = path if path.exists() else path.parent
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise UserError(f"{flag} {path}: {existing} is a file, not a folder")
+    try:  # a trial file, not os.access: that says yes to root, and knows nothing of read-only mounts
+        fd, trial = tempfile.mkstemp(prefix=".write-check.", suffix=".tmp", dir=existing)
+        os.close(fd)
+        os.unlink(trial)
+    except OSError as exc:
+        raise UserError(f"{flag} {path}: {existing} is not writable ({exc.strerror})") from None
+
+
+def remove_stale_temporaries(folder: Path) -> list[Path]:
+    """Delete what :func:`atomic_write` left in ``folder`` when a kill (SIGKILL, power loss) came
+    mid-write; call it only on a folder no other process writes to (a run directory). Returns them."""
+    stale = sorted(Path(folder).glob(".*.tmp"))
+    for path in stale:
+        path.unlink(missing_ok=True)
+    return stale
+
+
+def write_text(path: Path, text: str) -> None:
+    """``text`` as UTF-8, written atomically."""
+    atomic_write(path, lambda f: f.write(text.encode()))
+
+
 def write_json(path: Path, data: Any) -> None:
     """Pretty JSON (numpy scalars and arrays become plain numbers and lists), written atomically."""
-    text = json.dumps(data, indent=2, default=_plain) + "\n"
-    atomic_write(path, lambda f: f.write(text.encode()))
+    write_text(path, json.dumps(data, indent=2, default=_plain) + "\n")
 
 
 def _plain(value: Any) -> Any:

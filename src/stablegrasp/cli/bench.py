@@ -3,6 +3,8 @@
 ``bench train [--workers 0,1,2] [--steps N]``: training throughput per worker count
 (:mod:`stablegrasp.learning.bench`).
 
+``bench heightmap``: the heightmap of a 1280x720 depth frame, whole and cropped to the box's column.
+
 ``bench sim``: in cluttered scenes of an object set, the median wall time of a grasp and of a push
 primitive, of one wrist capture + heightmap, and the physics steps per second of the loaded cell.
 Grasps and pushes are aimed at the target as a policy would aim them (height from the heightmap),
@@ -45,6 +47,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.repeats < 1:
         raise UserError("--repeats must be >= 1")
+    from stablegrasp.storage import check_output
+
+    check_output(args.json, "--json")
     if args.steps < 2:
         raise UserError(f"--steps must be >= 2, not {args.steps}")
     args.workers = _counts(args.workers)
@@ -68,7 +73,7 @@ def bench_sim(args: argparse.Namespace) -> dict[str, Any]:
     from stablegrasp.world.scenes import make_scene
     from stablegrasp.world.sim import SimCell
 
-    cfg = load_config(args.objects)
+    cfg = load_config(args.objects, args.set)
     cell = SimCell(cfg)
     rotations = cfg.learning.rotations
     times: dict[str, list[tuple[float, float]]] = {"grasp_s": [], "push_s": [], "capture_heightmap_s": []}
@@ -142,6 +147,36 @@ def _timed(fn: Callable[[], Any]) -> tuple[tuple[float, float], Any]:
     return (time.perf_counter() - wall, time.process_time() - cpu), result
 
 
+REAL_FRAME = (1280, 720)  # a RealSense depth frame
+
+
+def bench_heightmap(args: argparse.Namespace) -> dict[str, Any]:
+    """The heightmap of a real-size depth frame: a table 0.45 m below a camera looking straight down
+    (1.3 mm noise, the real frame's) with a 6 cm box on it, through the whole frame and through the
+    pixels that can see the box's column (``max_height_m``: capture height less the camera's minimum
+    range, as ``real run`` does). Median wall and CPU milliseconds over ``--repeats``."""
+    from stablegrasp.config import load_config
+    from stablegrasp.geometry.heightmap import HeightmapGrid, Intrinsics, heightmap_from_depth
+
+    cfg = load_config(args.objects, args.set)
+    c = cfg.camera
+    intrinsics = Intrinsics.from_fov(*REAL_FRAME, c.hfov_deg, c.vfov_deg)
+    pose = np.eye(4)
+    pose[:3, :3] = np.diag([1.0, -1.0, -1.0])  # looking straight down
+    pose[2, 3] = c.capture_height_m
+    depth = (c.capture_height_m + np.random.default_rng(args.seed).normal(0, 0.0013, REAL_FRAME[::-1])).astype(np.float32)
+    depth[300:420, 560:720] -= 0.06
+    grid = HeightmapGrid(cfg.heightmap, (0.0, 0.0))
+    figures: dict[str, Any] = {"objects": cfg.name, "frame": list(REAL_FRAME), "repeats": args.repeats,
+                               "goal_ms": 20.0}
+    for name, top in (("whole_frame", None), ("column", c.capture_height_m - c.min_range_m)):
+        timed = [_timed(lambda: heightmap_from_depth(depth, intrinsics, pose, grid, 0.0, None, top))[0]
+                 for _ in range(args.repeats)]
+        figures[f"{name}_ms"] = 1e3 * statistics.median(t[0] for t in timed)
+        figures[f"{name}_cpu_ms"] = 1e3 * statistics.median(t[1] for t in timed)
+    return figures
+
+
 def bench_policy(args: argparse.Namespace) -> dict[str, Any]:
     from stablegrasp.policy.bench import bench_policy as bench
 
@@ -172,4 +207,5 @@ BENCHES: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
     "planning": bench_planning,
     "policy": bench_policy,
     "train": bench_train,
+    "heightmap": bench_heightmap,
 }

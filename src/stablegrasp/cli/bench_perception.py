@@ -39,7 +39,7 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
     seeds = range(args.seed, args.seed + scenes)
     if set(seeds) & set(DEVELOPMENT_SEEDS):
         print(f"warning: seeds {seeds.start}-{seeds.stop - 1} overlap the development seeds 1000-1099")
-    cfg = load_config(args.objects)
+    cfg = load_config(args.objects, args.set)
     cell = SimCell(cfg, render_side=True)
     view = SideView(cell)  # the empty cell, arm at home
 

@@ -35,7 +35,7 @@ def bench_planning(args: argparse.Namespace) -> dict[str, Any]:
 
     if args.scenes < 1:
         raise UserError("--scenes must be >= 1")
-    cfg = load_config(args.objects)
+    cfg = load_config(args.objects, args.set)
     cell = SimCell(cfg)
     times_ms: list[float] = []
     waypoints: list[int] = []

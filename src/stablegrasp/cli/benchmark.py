@@ -2,12 +2,14 @@
 
     stablegrasp benchmark --out DIR [--objects SET ...] [--variants ours vpg ...] [--steps N]
                           [--episodes N] [--seed S] [--workers N] [--ray-address HOST:PORT]
+                          [--eval-every N [--eval-episodes M] [--until-converged]]
 
 Every (set, variant) run trains and then evaluates as one Ray task of one CPU, ``--workers`` of them
 at a time (default: one per CPU of this machine, or of the cluster at ``--ray-address``, where
 ``--out`` must be on a filesystem every node shares); ``--workers 0`` runs them one after another in
 this process, with progress bars. Resumable: run it again with the same arguments after a kill and
-it continues. See :mod:`stablegrasp.evaluation.benchmark` for what it writes.
+it continues. ``--eval-every`` gives every run a greedy curve (``stablegrasp train --eval-every``), and
+``--until-converged`` trains each until that curve converges, ``--steps`` being the cap. See :mod:`stablegrasp.evaluation.benchmark` for what it writes.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, type=Path, help="benchmark directory")
     p.add_argument("--objects", nargs="+", default=list(OBJECT_SETS), help="object sets (default: all)")
     p.add_argument("--variants", nargs="+", default=["ours", "vpg"],
-                   help="ours, vpg, ours-no-entropy-gate, ours-no-action-prior, ours-no-stability-reward")
+                   help="ours, vpg, vpg-two-phase, ours-no-entropy-gate, ours-no-action-prior, ours-no-stability-reward")
     p.add_argument("--steps", type=int, default=3000, help="training actions per run (default 3000)")
     p.add_argument("--episodes", type=int, default=100, help="evaluation episodes per run (default 100)")
     p.add_argument("--seed", type=int, default=0, help="training seed of every run")
@@ -34,6 +36,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, metavar="N",
                    help="runs at a time, as Ray tasks (default: one per CPU; 0: one after another in this process)")
     p.add_argument("--ray-address", metavar="HOST:PORT", help="join this Ray cluster")
+    p.add_argument("--eval-every", type=int, default=0, metavar="N",
+                   help="greedy-curve point every N training actions (default 0: none)")
+    p.add_argument("--eval-episodes", type=int, default=50, metavar="M", help="scenes per greedy-curve point (default 50)")
+    p.add_argument("--until-converged", action="store_true",
+                   help="train each run until its greedy curve converges (--steps is the cap)")
     p.set_defaults(func=run)
 
 
@@ -42,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
 
     from stablegrasp.config import load_config
     from stablegrasp.evaluation.benchmark import VARIANTS, run_benchmark
+    from stablegrasp.cli.train import check_greedy_curve
     from stablegrasp.cluster import check_workers, ray_session
 
     unknown = [v for v in args.variants if v not in VARIANTS]
@@ -49,14 +57,19 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"unknown variant {unknown[0]!r}; choose from {', '.join(VARIANTS)}")
     if args.steps <= 0 or args.episodes <= 0:
         raise UserError("--steps and --episodes must be > 0")
+    check_greedy_curve(args.eval_every, args.eval_episodes, args.until_converged)
+    from stablegrasp.storage import check_output
+
+    check_output(args.out, "--out", folder=True)
     check_workers(args.workers, args.ray_address)
     # A set named twice would be two jobs training the same run directory at once.
-    configs = list({cfg.name: cfg for cfg in map(load_config, args.objects)}.values())
+    configs = list({cfg.name: cfg for cfg in (load_config(o, args.set) for o in args.objects)}.values())
     variants = [VARIANTS[v] for v in dict.fromkeys(args.variants)]
     # Another node's workers start in another directory; local ones in this one.
     out = args.out.resolve() if args.ray_address else args.out
     bench = partial(run_benchmark, configs, variants, out, steps=args.steps, episodes=args.episodes,
-                    seed=args.seed, progress=not args.quiet)
+                    seed=args.seed, progress=not args.quiet, eval_every=args.eval_every,
+                    eval_episodes=args.eval_episodes, until_converged=args.until_converged)
     if args.workers == 0:
         torch.set_num_threads(1 if len(configs) * len(variants) > 1 else 2)
         bench(workers=0)

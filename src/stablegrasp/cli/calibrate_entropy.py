@@ -29,7 +29,7 @@ import numpy as np
 
 from stablegrasp.config import load_config
 from stablegrasp.errors import UserError
-from stablegrasp.storage import write_json
+from stablegrasp.storage import check_output, write_json
 
 CALIBRATION_SEED_BASE = 900_000
 
@@ -97,7 +97,9 @@ def _text_histogram(alone: np.ndarray, clutter: np.ndarray, bins: int = 12) -> l
 def run(args: argparse.Namespace) -> int:
     if args.scenes < 2:
         raise UserError(f"--scenes must be >= 2, not {args.scenes}")
-    cfg = load_config(args.objects)
+    check_output(args.out, "--out")
+    check_output(args.json, "--json")
+    cfg = load_config(args.objects, args.set)
     measured = measure(cfg, args.scenes)
     alone, clutter = np.array(measured["alone"]), np.array(measured["clutter"])
     threshold, accuracy = propose_threshold(alone, clutter)

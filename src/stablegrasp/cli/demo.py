@@ -54,9 +54,13 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--targets must be >= 1, not {args.targets}")
     if args.seed < 0:
         raise UserError(f"--seed must be >= 0, not {args.seed}")
+    from stablegrasp.storage import check_output
+
+    check_output(args.out, "--out", folder=True)
+    check_output(args.json, "--json")
     started = time.perf_counter()
     torch.set_num_threads(2)
-    cfg = load_config(args.objects)
+    cfg = load_config(args.objects, args.set)
     weights = resolve_policy(args.policy, cfg.name, args.method)
     agent = Agent.load(weights, cfg)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -60,12 +60,13 @@ def run(args: argparse.Namespace) -> int:
     from stablegrasp.evaluation.evaluate import EvalSetup, evaluation_seeds, load_agent, report, seeded_jobs
     from stablegrasp.cluster import check_workers
     from stablegrasp.policy.agent import resolve_policy
-    from stablegrasp.storage import write_json
+    from stablegrasp.storage import check_output, write_json
 
     if args.episodes <= 0:
         raise UserError(f"--episodes must be > 0, not {args.episodes}")
+    check_output(args.json, "--json")
     check_workers(args.workers, args.ray_address)
-    cfg = load_config(args.objects)
+    cfg = load_config(args.objects, args.set)
     torch.set_num_threads(2)
     weights = resolve_policy(args.policy, cfg.name, args.method)
     # Absolute: a Ray worker may run in another directory.

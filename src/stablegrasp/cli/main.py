@@ -36,7 +36,19 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # a sub-command not built yet
             raise
         module.register(sub)
+    _add_set_option(parser)
     return parser
+
+
+def _add_set_option(parser: argparse.ArgumentParser) -> None:
+    """``--set section.key=value`` (repeatable) on every sub-command that takes ``--objects``."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                _add_set_option(child)
+    if any("--objects" in action.option_strings for action in parser._actions):
+        parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                            help="change one setting of the object set, e.g. heightmap.resolution_m=0.003 (repeatable)")
 
 
 def main(argv: list[str] | None = None) -> int:

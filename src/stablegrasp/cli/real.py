@@ -66,18 +66,27 @@ def _hardware_errors_are_user_errors(func):
 
 
 def _heightmap_png(path: Path, heightmap: np.ndarray, max_height_m: float) -> None:
-    scaled = np.clip(heightmap / max_height_m * 255, 0, 255).astype(np.uint8)
-    image = cv2.applyColorMap(scaled, cv2.COLORMAP_VIRIDIS)
-    image = cv2.resize(image, None, fx=4, fy=4, interpolation=cv2.INTER_NEAREST)
+    """The heightmap, 4 pixels a cell; unknown cells grey."""
+    from stablegrasp.evaluation.media import colour_map, save_png
+
+    image = cv2.resize(colour_map(heightmap, 0.0, max_height_m, cv2.COLORMAP_VIRIDIS), None, fx=4, fy=4,
+                       interpolation=cv2.INTER_NEAREST)
     path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), image)
+    save_png(path, image)
 
 
-def _heightmap(depth: np.ndarray, camera, grid, cfg: CellConfig) -> np.ndarray:
-    """The heightmap of a depth image the camera took where it is now, over the cell's work surface."""
-    from stablegrasp.geometry.heightmap import heightmap_from_depth
+def _heightmap(depth: np.ndarray, camera, grid, cfg: CellConfig, min_range_m: float | None = None) -> np.ndarray:
+    """The heightmap of a depth image the camera took where it is now, over the cell's work surface;
+    a UserError for depth that is not in metres or holds nothing. ``min_range_m``, for a camera
+    looking straight down: nothing lies higher than its height less this, so only the pixels that
+    can see the box's column are back-projected."""
+    from stablegrasp.geometry.heightmap import check_depth_units, heightmap_from_depth
 
-    return heightmap_from_depth(depth, camera.intrinsics, camera.pose(), grid, cfg.surface_z_m, cfg.surface_bounds)
+    pose = camera.pose()
+    above = float(pose[2, 3]) - cfg.surface_z_m
+    check_depth_units(depth, max(above, 0.05))
+    top = None if min_range_m is None else max(above - min_range_m, 0.01)
+    return heightmap_from_depth(depth, camera.intrinsics, pose, grid, cfg.surface_z_m, cfg.surface_bounds, top)
 
 
 @_hardware_errors_are_user_errors
@@ -117,8 +126,9 @@ def run_check(args: argparse.Namespace) -> int:
         grid = HeightmapGrid(objects.heightmap, centre)
         hm = _heightmap(depth, cell.camera, grid, cfg)
         _heightmap_png(args.out / "heightmap.png", hm, objects.entropy.max_height_m)
-        print(f"heightmap: centred at {np.round(centre, 3).tolist()} m, max {hm.max() * 1000:.1f} mm, "
-              f"{(hm > 0).mean() * 100:.1f}% occupied -> {args.out / 'heightmap.png'}")
+        print(f"heightmap: centred at {np.round(centre, 3).tolist()} m, max {np.nanmax(hm, initial=0.0) * 1000:.1f} mm, "
+              f"{(np.nan_to_num(hm) > 0).mean() * 100:.1f}% occupied, {np.isnan(hm).mean() * 100:.1f}% unknown "
+              f"-> {args.out / 'heightmap.png'}")
     return 0
 
 
@@ -176,7 +186,7 @@ def _view_joints(arm, cfg, objects, flange_T_camera: np.ndarray, centre: tuple[f
 @_hardware_errors_are_user_errors
 def run_demo(args: argparse.Namespace) -> int:
     from stablegrasp.config import load_config
-    from stablegrasp.geometry.feasibility import fixture_clear
+    from stablegrasp.geometry.feasibility import action_mask
     from stablegrasp.geometry.heightmap import HeightmapGrid
     from stablegrasp.hardware.cell_config import load_cell_config, pose_matrix
     from stablegrasp.hardware.dry_run import DryRunArm
@@ -194,6 +204,13 @@ def run_demo(args: argparse.Namespace) -> int:
         raise UserError("--target CLASS needs perception of the real cell's objects, which this version does "
                         "not have yet; give the target's centre with --target-xy X Y")
     centre = tuple(args.target_xy) if args.target_xy else (0.0, 0.0)
+    lo, hi = cfg.robot.workspace_min, cfg.robot.workspace_max
+    if not all(np.isfinite(centre)) or not (lo[0] <= centre[0] <= hi[0] and lo[1] <= centre[1] <= hi[1]):
+        raise UserError(f"--target-xy {list(centre)} must be finite and inside the workspace's x, y "
+                        f"({lo[0]}..{hi[0]}, {lo[1]}..{hi[1]} m); nothing was opened")
+    from stablegrasp.storage import check_output
+
+    check_output(args.out, "--out", folder=True)
     agent = Agent.load(resolve_policy(args.policy, objects.name, args.method), objects)
     flange_T_camera = load_hand_eye(cfg.path(cfg.hand_eye_file))
     args.out.mkdir(parents=True, exist_ok=True)
@@ -207,8 +224,8 @@ def run_demo(args: argparse.Namespace) -> int:
         for step in range(budget):
             arm.move_joints(_view_joints(arm, cfg, objects, flange_T_camera, centre)[None])
             # A dry run captures from where the arm really is (it never moved): start it at the view pose.
-            hm = _heightmap(cell.camera.capture(), cell.camera, grid, cfg)
-            action = agent.act(hm, feasible=fixture_clear(grid, cfg.surface_bounds, agent.rotations, p.push_length_m))
+            hm = _heightmap(cell.camera.capture(), cell.camera, grid, cfg, objects.camera.min_range_m)
+            action = agent.act(hm, feasible=action_mask(hm, grid, cfg.surface_bounds, agent.rotations, p.push_length_m))
             d = action.decision
             x, y, z, yaw = action_pose(d.primitive, d.rotation, d.row, d.col, hm, grid, agent.rotations,
                                        cfg.surface_z_m, objects.primitive)

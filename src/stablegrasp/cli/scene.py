@@ -44,10 +44,13 @@ def run(args: argparse.Namespace) -> int:
     from stablegrasp.world.scenes import load_vpg_case, make_scene
     from stablegrasp.world.sim import SimCell
 
-    cfg = load_config(args.objects)
-    for path in (args.save, args.json):
-        if path is not None and not path.parent.is_dir():
-            raise UserError(f"folder does not exist: {path.parent}")
+    cfg = load_config(args.objects, args.set)
+    from stablegrasp.storage import check_output
+
+    if args.save.suffix.lower() != ".png":
+        raise UserError(f"--save {args.save}: give a .png file name")
+    check_output(args.save, "--save")
+    check_output(args.json, "--json")
     if args.case is not None:
         if cfg.name != "blocks":
             raise UserError(f"--case holds VPG blocks: use --objects blocks, not {args.objects}")
@@ -105,7 +108,7 @@ def _figure(path: Path, side: np.ndarray, heightmap: np.ndarray, centre, size_m:
     half = size_m / 2
     # Row index grows with world y (geometry.heightmap): origin="lower" puts +y up.
     image = right.imshow(
-        heightmap * 1000, origin="lower", cmap="viridis",
+        heightmap * 1000, origin="lower", cmap="viridis",  # unknown cells (NaN) stay blank
         extent=(centre[0] - half, centre[0] + half, centre[1] - half, centre[1] + half),
     )
     right.plot(*centre, "r+", markersize=12)
@@ -115,5 +118,6 @@ def _figure(path: Path, side: np.ndarray, heightmap: np.ndarray, centre, size_m:
     fig.colorbar(image, ax=right, label="height (mm)")
     fig.suptitle(title)
     fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -1,9 +1,9 @@
 """`stablegrasp train`: deep Q-learning of the push and grasp networks in the simulated cell.
 
     stablegrasp train --objects SET --method {ours,vpg} [--no-entropy-gate] [--no-action-prior]
-                      [--no-stability-reward] [--steps N] [--seed S] --out RUN_DIR [--resume]
+                      [--no-stability-reward] [--two-phase] [--steps N] [--seed S] --out RUN_DIR [--resume]
                       [--depth-noise {l515,d435}] [--workers N [--ray-address HOST:PORT]]
-                      [--device {auto,cpu,cuda}]
+                      [--device {auto,cpu,cuda}] [--eval-every N [--eval-episodes M] [--until-converged]]
 
 Writes into RUN_DIR: settings.json, actions.jsonl, checkpoint.pt, weights.pt (usable as
 ``--policy RUN_DIR``), learning_curves.png. See :mod:`stablegrasp.learning.trainer`.
@@ -12,12 +12,16 @@ Writes into RUN_DIR: settings.json, actions.jsonl, checkpoint.pt, weights.pt (us
 learns (:mod:`stablegrasp.learning.actors`); 0, the default, acts in this process. Without
 ``--ray-address`` Ray starts inside the command; with it the actors run on that cluster.
 ``--device`` is the learner's (actors act on their CPU): auto takes CUDA when there is one.
+``--eval-every N`` draws the greedy curve: every N actions the learner evaluates the greedy policy on
+the same M fixed scenes (greedy_curve.json, greedy_curve.png); ``--until-converged`` stops the run
+when its last three points agree within their 95% intervals, ``--steps`` being the cap.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 from stablegrasp.config import load_config
@@ -31,6 +35,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-entropy-gate", action="store_true", help="ours: choose the primitive by the larger Q maximum")
     p.add_argument("--no-action-prior", action="store_true", help="ours: grasp at the plain argmax of Q")
     p.add_argument("--no-stability-reward", action="store_true", help="ours: reward 1 for any held target")
+    p.add_argument("--two-phase", action="store_true",
+                   help="vpg: start with the paper's phase 1 (grasps on the target alone), as ours does")
     p.add_argument("--steps", type=int, default=3000, help="training actions in total (default 3000)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--depth-noise", choices=("l515", "d435"), default=None, help="simulate wrist camera noise")
@@ -39,6 +45,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=0, help="Ray rollout actors (default 0: act in this process)")
     p.add_argument("--ray-address", metavar="HOST:PORT", help="join this Ray cluster (default: start Ray here)")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="the learner's device (default auto)")
+    p.add_argument("--eval-every", type=int, default=0, metavar="N",
+                   help="greedy-curve point every N actions (default 0: none)")
+    p.add_argument("--eval-episodes", type=int, default=50, metavar="M", help="scenes per greedy-curve point (default 50)")
+    p.add_argument("--until-converged", action="store_true",
+                   help="stop when the last three greedy-curve points agree (--steps is the cap)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -54,36 +65,56 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--seed must be >= 0, not {args.seed}")
     if args.method == "vpg" and (args.no_entropy_gate or args.no_action_prior or args.no_stability_reward):
         raise UserError("the --no-* ablation switches apply to --method ours (VPG has neither gate, prior nor stability reward)")
+    if args.method == "ours" and args.two_phase:
+        raise UserError("--two-phase applies to --method vpg: ours always trains in the paper's two phases")
+    check_greedy_curve(args.eval_every, args.eval_episodes, args.until_converged)
     from stablegrasp.cluster import check_workers
 
     check_workers(args.workers, args.ray_address)
     device = resolve_device(args.device)
-    cfg = load_config(args.objects)
+    cfg = load_config(args.objects, args.set)
     settings = TrainSettings(
         method=args.method,
         entropy_gate=not args.no_entropy_gate,
         action_prior=not args.no_action_prior,
         stability_reward=not args.no_stability_reward,
+        two_phase=True if args.two_phase else None,
         steps=args.steps,
         seed=args.seed,
         depth_noise=args.depth_noise,
         workers=args.workers,
+        eval_every=args.eval_every,
+        eval_episodes=args.eval_episodes,
+        until_converged=args.until_converged,
     )
     out: Path = args.out
+    from stablegrasp.storage import check_output
+
+    check_output(out, "--out", folder=True)
     if args.resume and not (out / "checkpoint.pt").is_file():
         raise UserError(f"--resume: no checkpoint at {out / 'checkpoint.pt'}")
-    if not args.resume and (out / "checkpoint.pt").exists():
+    if not args.resume and any((out / name).exists() for name in ("checkpoint.pt", "actions.jsonl")):
         raise UserError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
     out.mkdir(parents=True, exist_ok=True)
     # The learner shares the machine with the actors started here (none on a cluster).
     local_actors = args.workers if args.ray_address is None else 0
     torch.set_num_threads(max(1, min(2, (os.cpu_count() or 1) - local_actors)))
-    trainer = Trainer(cfg, settings, out, device=device, ray_address=args.ray_address)
+    greedy_eval = None
+    if args.eval_every:
+        from stablegrasp.evaluation.evaluate import greedy_curve_evaluator
+
+        greedy_eval = greedy_curve_evaluator(cfg, args.eval_episodes, args.depth_noise)
+    trainer = Trainer(cfg, settings, out, device=device, ray_address=args.ray_address, greedy_eval=greedy_eval)
     if args.resume:
         trainer.restore()
         if trainer.step >= settings.steps:
             raise UserError(f"{out}: the run already has {trainer.step} actions; pass a larger --steps to continue")
-    trainer.run(progress=not args.quiet)
+    try:
+        trainer.run(progress=not args.quiet)
+    except KeyboardInterrupt:
+        print(f"stablegrasp train: interrupted after {trainer.step} actions; checkpoint saved, --resume goes on",
+              file=sys.stderr)
+        return 130
     target, grasp = trainer.rolling_success()
     fmt = lambda v: "n/a" if v is None else f"{v:.3f}"  # noqa: E731
     print(
@@ -91,6 +122,16 @@ def run(args: argparse.Namespace) -> int:
         f"rolling target success {fmt(target)}, grasp success {fmt(grasp)} (last 200)"
     )
     return 0
+
+
+def check_greedy_curve(eval_every: int, episodes: int, until_converged: bool) -> None:
+    """UserError for a greedy curve that makes no sense (shared by train and benchmark)."""
+    if eval_every < 0:
+        raise UserError(f"--eval-every must be >= 0 actions, not {eval_every}")
+    if not 1 <= episodes <= 10_000:
+        raise UserError(f"--eval-episodes must be 1..10000, not {episodes}")
+    if until_converged and eval_every == 0:
+        raise UserError("--until-converged needs a greedy curve: give --eval-every N")
 
 
 def resolve_device(name: str) -> str:

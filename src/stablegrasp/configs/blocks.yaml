@@ -5,6 +5,6 @@ surface: table
 # A tight box around the target (see suspension.yaml); 3 mm cells need 320x240 camera pixels at 0.45 m
 heightmap: {size_m: 0.24, resolution_m: 0.003}
 camera: {width: 320, height: 240}
-# threshold: `stablegrasp calibrate-entropy --objects blocks --scenes 20` (alone 0.11-0.51, clutter 1.10-1.74 nats)
-entropy: {bins: 32, max_height_m: 0.10, threshold: 1.096}  # just below the least cluttered scene (the first rule, mid-gap, gave 0.805)
+# threshold: `stablegrasp calibrate-entropy --objects blocks --scenes 20` (alone 0.12-0.51, clutter 1.26-1.88 nats)
+entropy: {bins: 32, max_height_m: 0.10, threshold: 1.261}  # just below the least cluttered scene
 scene: {layout: clutter, min_objects: 8, max_objects: 10, spread_m: 0.10}

@@ -6,8 +6,8 @@ surface: bin
 heightmap: {size_m: 0.12, resolution_m: 0.002}
 # 2 mm heightmap cells need about 2 mm camera pixels: 320x240 at 0.45 m (160x120 leaves holes between teeth)
 camera: {width: 320, height: 240}
-# threshold: `stablegrasp calibrate-entropy --objects teeth --scenes 20` (alone 0.04-0.07, clutter 0.61-0.78 nats)
-entropy: {bins: 32, max_height_m: 0.06, threshold: 0.609}  # just below the least cluttered scene (the first rule, mid-gap, gave 0.342)
+# threshold: `stablegrasp calibrate-entropy --objects teeth --scenes 20` (alone 0.04-0.07, clutter 0.60-0.78 nats)
+entropy: {bins: 32, max_height_m: 0.06, threshold: 0.602}  # just below the least cluttered scene
 scene: {layout: bin, min_objects: 20, max_objects: 24, spread_m: 0.06}
 # push_height_m: 4 mm, below the top of a tooth lying flat (7-10 mm); at 8 mm pushes passed over them
 # (`python -m stablegrasp.world.grasp_check --objects teeth`).

@@ -5,6 +5,6 @@ surface: table
 # A tight box around the target (see suspension.yaml); 3 mm cells need 320x240 camera pixels at 0.45 m
 heightmap: {size_m: 0.24, resolution_m: 0.003}
 camera: {width: 320, height: 240}
-# threshold: `stablegrasp calibrate-entropy --objects ycb --scenes 20` (alone 0.18-0.52, clutter 1.28-2.03 nats)
-entropy: {bins: 32, max_height_m: 0.20, threshold: 1.281}  # just below the least cluttered scene (the first rule, mid-gap, gave 0.898)
+# threshold: `stablegrasp calibrate-entropy --objects ycb --scenes 20` (alone 0.17-0.58, clutter 1.39-2.14 nats)
+entropy: {bins: 32, max_height_m: 0.20, threshold: 1.389}  # just below the least cluttered scene
 scene: {layout: clutter, min_objects: 6, max_objects: 10, spread_m: 0.12}

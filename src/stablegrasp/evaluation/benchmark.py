@@ -9,6 +9,7 @@ budget and seed and evaluated greedily on the same evaluation seeds (disjoint fr
     DIR/<set>/<variant>/          the trainer's run directory (checkpoint, weights, actions.jsonl, curves)
     DIR/<set>/<variant>/evaluation.json
     DIR/<set>/learning_curves.png  rolling target success of every variant against training actions
+    DIR/<set>/greedy_curves.png    with --eval-every: greedy target success of every variant, 95% bands (Fig. 6)
     DIR/<set>/results.json         that set's variants
     DIR/results.json, DIR/results.md   every set, rebuilt after each set
 
@@ -34,7 +35,15 @@ from typing import Any
 from stablegrasp import __version__
 from stablegrasp.config import ObjectSetConfig
 from stablegrasp.errors import UserError
-from stablegrasp.evaluation.evaluate import EnvFactory, EvalSetup, evaluate, evaluation_seeds, report, seeded_jobs
+from stablegrasp.evaluation.evaluate import (
+    EnvFactory,
+    EvalSetup,
+    evaluate,
+    evaluation_seeds,
+    greedy_curve_evaluator,
+    report,
+    seeded_jobs,
+)
 from stablegrasp.evaluation.metrics import sample_efficiency
 from stablegrasp.learning.trainer import Trainer, TrainSettings
 from stablegrasp.storage import write_json
@@ -48,6 +57,7 @@ class Variant:
     entropy_gate: bool = True
     action_prior: bool = True
     stability_reward: bool = True
+    two_phase: bool | None = None  # None: the method's own phases (TrainSettings.two_phase)
 
 
 VARIANTS = {
@@ -55,6 +65,7 @@ VARIANTS = {
     for v in (
         Variant("ours", "ours"),
         Variant("vpg", "vpg", entropy_gate=False, action_prior=False, stability_reward=False),
+        Variant("vpg-two-phase", "vpg", entropy_gate=False, action_prior=False, stability_reward=False, two_phase=True),
         Variant("ours-no-entropy-gate", "ours", entropy_gate=False),
         Variant("ours-no-action-prior", "ours", action_prior=False),
         Variant("ours-no-stability-reward", "ours", stability_reward=False),
@@ -63,35 +74,43 @@ VARIANTS = {
 
 
 def train_variant(cfg: ObjectSetConfig, variant: Variant, steps: int, seed: int, run_dir: Path, progress: bool,
-                  make_env: EnvFactory | None = None) -> bool:
-    """Train (or resume) one variant's run to ``steps`` actions; False when it had them already."""
+                  make_env: EnvFactory | None = None, *, eval_every: int = 0, eval_episodes: int = 50,
+                  until_converged: bool = False) -> bool:
+    """Train (or resume) one variant's run to ``steps`` actions (or to convergence of its greedy curve,
+    :mod:`stablegrasp.learning.trainer`); False when it had finished already."""
     settings = TrainSettings(
         method=variant.method,
         entropy_gate=variant.entropy_gate,
         action_prior=variant.action_prior,
         stability_reward=variant.stability_reward,
+        two_phase=variant.two_phase,
         steps=steps,
         seed=seed,
+        eval_every=eval_every,
+        eval_episodes=eval_episodes,
+        until_converged=until_converged,
     )
     run_dir.mkdir(parents=True, exist_ok=True)
-    trainer = Trainer(cfg, settings, run_dir, make_env=make_env)
+    greedy_eval = greedy_curve_evaluator(cfg, eval_episodes, make_env=make_env) if eval_every else None
+    trainer = Trainer(cfg, settings, run_dir, make_env=make_env, greedy_eval=greedy_eval)
     if (run_dir / "checkpoint.pt").is_file():
         trainer.restore()
     else:  # killed before its first checkpoint: start afresh, not after the dead run's log lines
         (run_dir / "actions.jsonl").unlink(missing_ok=True)
-    if trainer.step >= steps:
+    if trainer.step >= steps or trainer.converged():
         return False
     trainer.run(progress=progress)
     return True
 
 
 def run_variant(cfg: ObjectSetConfig, variant: Variant, out: Path, *, steps: int, episodes: int, seed: int,
-                progress: bool, make_env: EnvFactory | None = None) -> dict[str, Any]:
+                progress: bool, make_env: EnvFactory | None = None, **curve: Any) -> dict[str, Any]:
     """One job: train (or resume) a variant's run, evaluate it unless its evaluation is current; its row
-    of the table (:func:`summarise_run`). ``make_env(cfg, reward)``: tests' env over a fake cell."""
+    of the table (:func:`summarise_run`). ``make_env(cfg, reward)``: tests' env over a fake cell;
+    ``curve``: the greedy curve's settings (``eval_every``, ``eval_episodes``, ``until_converged``)."""
     run_dir = out / cfg.name / variant.name
     print(f"== {cfg.name} / {variant.name}: training to {steps} actions in {run_dir}", flush=True)
-    trained = train_variant(cfg, variant, steps, seed, run_dir, progress, make_env)
+    trained = train_variant(cfg, variant, steps, seed, run_dir, progress, make_env, **curve)
     eval_path = run_dir / "evaluation.json"
     if trained or not eval_path.is_file():  # new weights: the old evaluation is stale
         print(f"== {cfg.name} / {variant.name}: evaluating {episodes} episodes", flush=True)
@@ -121,13 +140,15 @@ def run_benchmark(
     progress: bool = True,
     workers: int = 0,
     make_env: EnvFactory | None = None,
+    **curve: Any,
 ) -> dict[str, Any]:
     """Every (set, variant) job, then the tables; ``workers`` 0: in this process, one job after another;
-    N: N Ray tasks at a time (Ray must be running: :func:`stablegrasp.cluster.ray_session`)."""
-    header = {"version": __version__, "steps": steps, "episodes": episodes, "seed": seed}
+    N: N Ray tasks at a time (Ray must be running: :func:`stablegrasp.cluster.ray_session`);
+    ``curve``: the greedy curve's settings, as :func:`run_variant`."""
+    header = {"version": __version__, "steps": steps, "episodes": episodes, "seed": seed, **curve}
     tables = {cfg.name: _earlier_variants(out / cfg.name / "results.json", episodes, seed) for cfg in configs}
     jobs = [(cfg, variant) for cfg in configs for variant in variants]
-    job = partial(run_variant, out=out, steps=steps, episodes=episodes, seed=seed, make_env=make_env)
+    job = partial(run_variant, out=out, steps=steps, episodes=episodes, seed=seed, make_env=make_env, **curve)
     if workers == 0:
         finished = ((i, job(cfg, variant, progress=progress)) for i, (cfg, variant) in enumerate(jobs))
     else:
@@ -204,7 +225,11 @@ def summarise_run(run_dir: Path) -> dict[str, Any]:
         episodes[line["episode"]] = (line["step"], bool(line["target_held"]), line["phase"])
     clutter = [(step, held) for step, held, phase in sorted(episodes.values()) if phase == 2]
     evaluation = json.loads((run_dir / "evaluation.json").read_text())
+    curve_file = run_dir / "greedy_curve.json"
+    curve = json.loads(curve_file.read_text()) if curve_file.is_file() else None
     return {
+        "greedy_curve": None if curve is None else curve["points"],
+        "converged": None if curve is None else curve["converged"],
         "evaluation": {k: evaluation.get(k) for k in METRIC_KEYS},  # evaluations before 0.2 lack the outcomes
         "training_actions": lines[-1]["step"] if lines else 0,
         "training_episodes": len(episodes),
@@ -216,14 +241,12 @@ def summarise_run(run_dir: Path) -> dict[str, Any]:
 
 
 def _plot_set(name: str, out: Path, variants: list[Variant]) -> None:
-    import matplotlib
+    """DIR/<set>/learning_curves.png (rolling training target success of every variant) and, where the
+    runs drew greedy curves, DIR/<set>/greedy_curves.png (the paper's Fig. 6: greedy target success
+    with 95% bands)."""
+    from stablegrasp.learning.curves import WINDOW, rolling_rate, save_success_plot, success_axes
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from stablegrasp.learning.curves import WINDOW, rolling_rate
-
-    fig, ax = plt.subplots(figsize=(7, 4), dpi=120)
+    fig, ax = success_axes()
     for variant in variants:
         log = out / name / variant.name / "actions.jsonl"
         if not log.is_file():
@@ -235,15 +258,18 @@ def _plot_set(name: str, out: Path, variants: list[Variant]) -> None:
             ends[line["episode"]] = (line["step"], bool(line["target_held"]))
         x, y = rolling_rate(sorted(ends.values()), WINDOW)
         ax.plot(x, y, label=variant.name)
-    ax.set_xlabel("training actions")
-    ax.set_ylabel(f"target success (rolling {WINDOW} episodes)")
-    ax.set_ylim(0, 1)
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
-    ax.set_title(f"{name}: learning curves")
-    fig.tight_layout()
-    fig.savefig(out / name / "learning_curves.png")
-    plt.close(fig)
+    save_success_plot(fig, ax, out / name / "learning_curves.png", f"target success (rolling {WINDOW} episodes)",
+                      f"{name}: learning curves")
+    curves = {v.name: out / name / v.name / "greedy_curve.json" for v in variants}
+    curves = {variant: json.loads(path.read_text())["points"] for variant, path in curves.items() if path.is_file()}
+    if curves:
+        fig, ax = success_axes()
+        for variant, points in curves.items():
+            x = [p["step"] for p in points]
+            ax.plot(x, [p["target_success"] for p in points], marker="o", label=variant)
+            ax.fill_between(x, [p["target_ci"][0] for p in points], [p["target_ci"][1] for p in points], alpha=0.2)
+        save_success_plot(fig, ax, out / name / "greedy_curves.png", "greedy target success (95% interval)",
+                          f"{name}: greedy evaluation during training")
 
 
 def _write_table(results: dict[str, Any], path: Path) -> None:

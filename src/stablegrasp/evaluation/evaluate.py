@@ -2,7 +2,10 @@
 
 Evaluation scenes come from seeds ``seed, seed + 1, ...`` (default 0..N-1); training scenes come from
 seeds of 1,000,000 and up (:func:`stablegrasp.learning.trainer.training_scene_seed`), so the two never
-overlap. Every episode is in clutter (the set's own layout) with the set's action budget.
+overlap. Every episode is in clutter (the set's own layout) with the set's action budget. The greedy
+curve a training run draws (:func:`greedy_curve_evaluator`) uses seeds from CURVE_SEED_BASE
+(700,000), which nothing else uses: not the final evaluation (0, 1, ...), nor studies of the gate
+(development seeds from 800,000), nor calibration (900,000), nor training.
 
     stablegrasp evaluate --objects SET --policy P [--episodes N] [--workers N [--ray-address HOST:PORT]]
 
@@ -108,6 +111,30 @@ def run_episode(env: GraspEnv, agent: Agent, *, seed: int, scene: Scene | None =
             record.drift_mm.append(info["drift_mm"])
             record.rotation_deg.append(info["rotation_deg"])
     return record
+
+
+CURVE_SEED_BASE = 700_000
+
+
+def greedy_curve_evaluator(cfg: ObjectSetConfig, episodes: int, depth_noise: str | None = None,
+                           make_env: EnvFactory | None = None) -> Callable[[Agent], dict]:
+    """What a training run calls every ``eval_every`` actions: the greedy policy of the agent as it
+    stands, on the same ``episodes`` scenes each time (seeds CURVE_SEED_BASE, +1, ...), in an env of
+    its own; returns a greedy-curve point without its step (:mod:`stablegrasp.learning.curves`)."""
+    seeds = evaluation_seeds(CURVE_SEED_BASE, episodes)
+    built: list[GraspEnv] = []
+
+    def point(agent: Agent) -> dict:
+        if not built:
+            built.append(make_eval_env(cfg, agent, depth_noise, make_env))
+        summary = summarise(evaluate(built[0], agent, seeded_jobs(seeds), progress=False))
+        target, grasp = summary["target_success_rate"], summary["grasp_success_rate"]
+        return {"target_success": target["value"], "target_ci": target["ci95"],
+                "grasp_success": grasp["value"], "grasp_ci": grasp["ci95"] if grasp["n"] else None,
+                "grasps": grasp["n"], "episodes": summary["episodes"], "push_ratio": summary["push_ratio"],
+                "grasp_outcomes": summary["grasp_outcomes"], "seeds": f"{seeds[0]}..{seeds[-1]}"}
+
+    return point
 
 
 def evaluation_seeds(first: int, episodes: int) -> list[int]:

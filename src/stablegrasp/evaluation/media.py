@@ -28,10 +28,17 @@ def decision_maps(agent: Agent, heightmap: np.ndarray, action: Action) -> np.nda
     return maps[d.rotation]
 
 
-def _colour(values: np.ndarray, lo: float, hi: float, cmap: int) -> np.ndarray:
-    scaled = np.clip((values - lo) / max(hi - lo, 1e-9), 0, 1)
+UNKNOWN_RGB = (128, 128, 128)  # heightmap cells the camera did not see (NaN)
+
+
+def colour_map(values: np.ndarray, lo: float, hi: float, cmap: int) -> np.ndarray:
+    """RGB (H, W, 3) of values between lo and hi through an OpenCV colour map; NaN (unknown) grey."""
+    known = np.isfinite(values)
+    scaled = np.clip((np.where(known, values, lo) - lo) / max(hi - lo, 1e-9), 0, 1)
     bgr = cv2.applyColorMap((255 * scaled).astype(np.uint8), cmap)
-    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    rgb[~known] = UNKNOWN_RGB
+    return rgb
 
 
 def decision_panel(heightmap: np.ndarray, q_map: np.ndarray, action: Action, threshold: float, rotations: int) -> np.ndarray:
@@ -41,8 +48,8 @@ def decision_panel(heightmap: np.ndarray, q_map: np.ndarray, action: Action, thr
     n = heightmap.shape[0]
     scale = PANEL_PX / n
     panels = [
-        _colour(heightmap, 0.0, max(float(heightmap.max()), 1e-3), cv2.COLORMAP_VIRIDIS),
-        _colour(q_map, float(q_map.min()), float(q_map.max()), cv2.COLORMAP_JET),
+        colour_map(heightmap, 0.0, max(float(np.nanmax(heightmap, initial=0.0)), 1e-3), cv2.COLORMAP_VIRIDIS),
+        colour_map(q_map, float(q_map.min()), float(q_map.max()), cv2.COLORMAP_JET),
     ]
     yaw = 2 * np.pi * d.rotation / rotations
     centre = np.array([(d.col + 0.5) * scale, (d.row + 0.5) * scale])

@@ -1,4 +1,5 @@
-"""Which actions the work surface's fixtures leave room for: a mask over (primitive, rotation, row, col).
+"""Which actions the work surface's fixtures leave room for, and the camera saw: a mask over
+(primitive, rotation, row, col).
 
 A bin's walls refuse every grasp or push whose gripper would reach into them (the arm checks this
 before it moves, ``world.arm.SimArm.check_linear``). The heightmap leaves the walls out (they are
@@ -50,3 +51,17 @@ def fixture_clear(grid: HeightmapGrid, bounds: SurfaceBounds | None, rotations: 
                 cy = y[None] + offset[:, 1, None, None]
                 mask[primitive] &= bounds.contains(cx, cy)
     return mask
+
+
+def action_mask(heightmap: np.ndarray, grid: HeightmapGrid, bounds: SurfaceBounds | None, rotations: int,
+                push_length_m: float) -> np.ndarray | None:
+    """(2, R, N, N) bool: the actions the fixtures leave room for (:func:`fixture_clear`) whose cell is
+    known: no grasp or push starts where the camera saw nothing (NaN), since whatever is there is
+    unseen. None when every action is allowed."""
+    clear = fixture_clear(grid, bounds, rotations, push_length_m)
+    known = np.isfinite(heightmap)
+    if known.all():
+        return clear
+    if clear is None:
+        clear = np.ones((2, rotations, *known.shape), bool)
+    return clear & known[None, None]

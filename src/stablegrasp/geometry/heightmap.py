@@ -13,8 +13,12 @@ Frames and conventions (written here once; everything else calls these functions
       x = cx + (col + 0.5 - N/2) * resolution
       y = cy + (row + 0.5 - N/2) * resolution
 
-  Each cell holds the height (metres) of the highest point that falls in it, above the work surface
-  (``surface_z``: the table top, or the bin floor for bin picking). Empty or invalid cells are 0.
+  Each cell holds a height (metres) above the work surface (``surface_z``: the table top, or the bin
+  floor for bin picking); points below the surface read as the surface (0). **NaN marks an unknown
+  cell**: no depth fell in it (the shadow of a tall object, a dark or shiny surface, a dropout), which
+  is not the same as bare table. Cells outside the work surface's bounds (a bin's walls) are fixture,
+  not scene, and read 0. See :func:`HeightmapGrid.from_world_points` for how the points of a cell
+  become its height.
 - Rotation index ``k`` of ``R`` rotations means gripper yaw ``2*pi*k/R`` about world z, measured from
   world +x towards +y. For a **grasp** at yaw θ the fingers close along the axis (cos θ, sin θ): the
   jaws sit at ``p ± w/2 (cos θ, sin θ)`` and move towards each other. A grasp at k and at k + R/2 is the
@@ -23,6 +27,7 @@ Frames and conventions (written here once; everything else calls these functions
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,27 +57,56 @@ class Intrinsics:
         return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1]], dtype=float)
 
 
-def depth_to_points(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
-    """Back-project valid depth pixels into the camera frame.
+@functools.lru_cache(maxsize=8)
+def _normalised_rays(intrinsics: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel (H, W), float32: x/z and y/z of its ray in the camera frame."""
+    u = (np.arange(intrinsics.width, dtype=np.float32) - intrinsics.cx) / intrinsics.fx
+    v = (np.arange(intrinsics.height, dtype=np.float32) - intrinsics.cy) / intrinsics.fy
+    return np.broadcast_to(u[None, :], (intrinsics.height, intrinsics.width)), \
+        np.broadcast_to(v[:, None], (intrinsics.height, intrinsics.width))
+
+
+def depth_to_world(depth: np.ndarray, intrinsics: Intrinsics, world_T_camera: np.ndarray,
+                   region: tuple[slice, slice] | None = None) -> np.ndarray:
+    """World points (M, 3) float32 of the valid pixels of a depth image (or of its ``region``, a
+    (rows, cols) rectangle), one per pixel.
 
     ``depth``: (H, W) metres along the optical axis; 0, negative, NaN and inf mark invalid pixels.
-    Returns (M, 3) points in the OpenCV camera frame, one per valid pixel.
+    A pixel's world point is t + z R (x/z, y/z, 1), with its ray's x/z, y/z cached per intrinsics:
+    float32 throughout and no matrix product, which for a 1280x720 frame took most of the time.
     """
-    depth = np.asarray(depth, dtype=np.float64)
-    if depth.shape != (intrinsics.height, intrinsics.width):
-        raise ValueError(f"depth image is {depth.shape}, intrinsics say {(intrinsics.height, intrinsics.width)}")
-    v, u = np.nonzero(np.isfinite(depth) & (depth > 0))
-    z = depth[v, u]
-    x = (u - intrinsics.cx) * z / intrinsics.fx
-    y = (v - intrinsics.cy) * z / intrinsics.fy
-    return np.stack([x, y, z], axis=1)
+    z = np.asarray(depth, dtype=np.float32)
+    if z.shape != (intrinsics.height, intrinsics.width):
+        raise ValueError(f"depth image is {z.shape}, intrinsics say {(intrinsics.height, intrinsics.width)}")
+    region = region or (slice(None), slice(None))
+    z = z[region]
+    with np.errstate(invalid="ignore"):
+        valid = (z > 0) & (z < np.inf)  # False for NaN
+    zv = z[valid]
+    xn, yn = (r[region][valid] for r in _normalised_rays(intrinsics))
+    rotation = np.asarray(world_T_camera[:3, :3], dtype=np.float32)
+    translation = np.asarray(world_T_camera[:3, 3], dtype=np.float32)
+    points = np.empty((len(zv), 3), np.float32)
+    for axis in range(3):
+        r = rotation[axis]
+        points[:, axis] = zv * (r[0] * xn + r[1] * yn + r[2]) + translation[axis]
+    return points
 
 
-def transform_points(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """Apply a 4x4 rigid transform to (M, 3) points."""
-    # einsum, not `points @ R.T`: a (M, 3) x (3, 3) product goes to multithreaded BLAS, which on two
-    # shared cores took 30 ms for 77k points where this takes about 1 ms.
-    return np.einsum("ij,mj->mi", pose[:3, :3], points) + pose[:3, 3]
+def pixels_seeing(points_world: np.ndarray, intrinsics: Intrinsics, world_T_camera: np.ndarray,
+                  margin_px: int = 2) -> tuple[slice, slice]:
+    """The pixel rectangle (rows, cols) that sees every point of the convex hull of world points (K, 3),
+    widened by ``margin_px``; the whole image when a point lies behind the camera."""
+    camera_T_world = np.linalg.inv(world_T_camera)
+    p = points_world @ camera_T_world[:3, :3].T + camera_T_world[:3, 3]
+    h, w = intrinsics.height, intrinsics.width
+    if np.any(p[:, 2] <= 1e-6):
+        return slice(0, h), slice(0, w)
+    u = intrinsics.fx * p[:, 0] / p[:, 2] + intrinsics.cx
+    v = intrinsics.fy * p[:, 1] / p[:, 2] + intrinsics.cy
+    c0, c1 = max(0, int(np.floor(u.min())) - margin_px), min(w, int(np.ceil(u.max())) + 1 + margin_px)
+    r0, r1 = max(0, int(np.floor(v.min())) - margin_px), min(h, int(np.ceil(v.max())) + 1 + margin_px)
+    return slice(r0, max(r0, r1)), slice(c0, max(c0, c1))
 
 
 @dataclass(frozen=True)
@@ -109,6 +143,11 @@ class HeightmapGrid:
         half = self.pixels * self.resolution / 2.0
         return (self.center[0] - half, self.center[0] + half), (self.center[1] - half, self.center[1] + half)
 
+    def column(self, bottom_z: float, top_z: float) -> np.ndarray:
+        """The 8 world corners (8, 3) of the box's column from height ``bottom_z`` to ``top_z`` (world z)."""
+        (x0, x1), (y0, y1) = self.extent
+        return np.array([(x, y, z) for x in (x0, x1) for y in (y0, y1) for z in (bottom_z, top_z)])
+
     def pixel_to_world(self, row: np.ndarray | int, col: np.ndarray | int) -> tuple[np.ndarray, np.ndarray]:
         """World (x, y) of the centre of cell (row, col)."""
         half = self.pixels / 2.0
@@ -124,20 +163,86 @@ class HeightmapGrid:
         return row, col
 
     def from_world_points(self, points: np.ndarray, surface_z: float, surface: SurfaceBounds | None = None) -> np.ndarray:
-        """Max height above ``surface_z`` per cell of world points (M, 3); empty cells are 0.
-        Points outside ``surface`` (the work surface's extent, e.g. a bin's floor) are left out."""
+        """The heightmap (N, N) of world points (M, 3): the mean height above ``surface_z`` of the
+        points in each cell, then a 3x3 median over known cells (:func:`median_known`); NaN where no
+        point fell. Points outside ``surface`` (the work surface's extent, e.g. a bin's floor) are left
+        out, and the cells whose centre lies outside it read 0.
+
+        Why the mean and not the highest point: a depth camera's noise is symmetric, and the highest of
+        the k returns in a cell sits about 1-2 standard deviations above the surface. With a
+        1280x720 frame (10-20 returns per 2.5 mm cell) the L515 model's bare table then read above
+        the 2 mm occupancy cut in 86% of its cells and its entropy crossed the suspension gate; the
+        mean reads 0% and 0 nats (``scripts/state_noise.py``). The median then removes what a mean of
+        one or two returns keeps: speckle and flying pixels at edges."""
         n = self.pixels
-        heightmap = np.zeros((n, n), dtype=np.float32)
-        if len(points) == 0:
-            return heightmap
         row, col = self.world_to_pixel(points[:, 0], points[:, 1])
-        height = points[:, 2] - surface_z
-        keep = (row >= 0) & (row < n) & (col >= 0) & (col < n) & (height > 0)
+        keep = (row >= 0) & (row < n) & (col >= 0) & (col < n)
         if surface is not None:
             keep &= surface.contains(points[:, 0], points[:, 1])
         flat = row[keep] * n + col[keep]
-        np.maximum.at(heightmap.reshape(-1), flat, height[keep].astype(np.float32))
-        return heightmap
+        height = np.maximum(points[keep, 2] - surface_z, 0.0)
+        count = np.bincount(flat, minlength=n * n)
+        total = np.bincount(flat, weights=height, minlength=n * n)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            heightmap = median_known((total / count).reshape(n, n))  # NaN where count is 0
+        if surface is not None:
+            x, y = self.pixel_to_world(*np.meshgrid(np.arange(n), np.arange(n), indexing="ij"))
+            heightmap[~surface.contains(x, y)] = 0.0
+        return heightmap.astype(np.float32)
+
+
+FILL_MIN_KNOWN = 5  # an unknown cell with at least this many known cells in its 3x3 window is filled
+
+
+def median_known(heightmap: np.ndarray) -> np.ndarray:
+    """3x3 median of the known (finite) cells around each cell (N, N). A known cell gets the median of
+    the known cells of its window; an unknown one gets it too when at least FILL_MIN_KNOWN of its 9
+    are known -- a hole between camera pixels, not a shadow, which stays NaN."""
+    n = heightmap.shape[0]
+    padded = np.pad(heightmap.astype(np.float64), 1, constant_values=np.nan)
+    window = np.stack([padded[i:i + n, j:j + n] for i in range(3) for j in range(3)])  # (9, N, N)
+    known = np.isfinite(window).sum(axis=0)
+    ordered = np.sort(window, axis=0)  # NaN sorts last: the known values come first
+    low = np.take_along_axis(ordered, np.maximum(known - 1, 0)[None] // 2, axis=0)[0]
+    high = np.take_along_axis(ordered, known[None] // 2, axis=0)[0]
+    median = (low + high) / 2.0
+    keep = np.isfinite(heightmap) | (known >= FILL_MIN_KNOWN)
+    return np.where(keep & (known > 0), median, np.nan)
+
+
+def height_at(heightmap: np.ndarray, row: int, col: int) -> float:
+    """The height (metres) of cell (row, col); for an unknown cell the highest known height of the
+    heightmap (0 if none is known): whoever moves there then stops above whatever it could not see."""
+    height = float(heightmap[row, col])
+    if np.isfinite(height):
+        return height
+    known = np.asarray(heightmap)[np.isfinite(heightmap)]
+    return float(known.max()) if known.size else 0.0
+
+
+DEPTH_SCALE_TOLERANCE = 4.0  # the median valid depth may lie this factor either side of the expected
+
+
+def check_depth_units(depth: np.ndarray, expected_m: float) -> None:
+    """UserError unless ``depth`` looks like metres from a camera about ``expected_m`` above the
+    surface: some pixel valid, and the median valid depth within a factor DEPTH_SCALE_TOLERANCE of
+    ``expected_m``. Depth in millimetres read as metres would otherwise put every point 0.4 km below
+    the table and give an all-zero heightmap without a word."""
+    from stablegrasp.errors import UserError
+
+    z = np.asarray(depth, dtype=np.float32)
+    with np.errstate(invalid="ignore"):
+        valid = z[(z > 0) & (z < np.inf)]
+    if not valid.size:
+        raise UserError("the depth image has no valid pixel (all zero, NaN or infinite): is the depth stream on "
+                        "and the lens uncovered?")
+    median = float(np.median(valid))
+    ratio = median / expected_m
+    if not 1 / DEPTH_SCALE_TOLERANCE <= ratio <= DEPTH_SCALE_TOLERANCE:
+        hint = ""
+        if 250 <= ratio <= 4000:
+            hint = ": it looks like millimetres; give metres (raw depth times the sensor's depth scale)"
+        raise UserError(f"the depth image's median is {median:.4g} where about {expected_m:.3g} m is expected{hint}")
 
 
 def heightmap_from_depth(
@@ -147,16 +252,27 @@ def heightmap_from_depth(
     grid: HeightmapGrid,
     surface_z: float = 0.0,
     surface: SurfaceBounds | None = None,
+    max_height_m: float | None = None,
 ) -> np.ndarray:
-    """The target-centred heightmap of one depth image (the conventions of the module docstring)."""
-    points = transform_points(depth_to_points(depth, intrinsics), world_T_camera)
-    return grid.from_world_points(points, surface_z, surface)
+    """The target-centred heightmap of one depth image (the conventions of the module docstring).
+
+    ``max_height_m``: no valid return lies higher than this above the surface -- for a camera looking
+    straight down, its height above the surface less its minimum range. Then only the pixels that can
+    see the box's column up to that height are back-projected (a real 1280x720 frame: a fifth to a
+    half of it); a return above it, were there one, would leave its cells unknown, never wrong.
+    """
+    region = None
+    if max_height_m is not None:
+        region = pixels_seeing(grid.column(surface_z, surface_z + max_height_m), intrinsics, world_T_camera)
+    return grid.from_world_points(depth_to_world(depth, intrinsics, world_T_camera, region), surface_z, surface)
 
 
 def heightmap_changed(before: np.ndarray, after: np.ndarray, cfg: RewardConfig) -> bool:
-    """VPG's change detector: more than ``cfg.change_min_pixels`` cells moved more than
-    ``cfg.change_threshold_m`` (the push reward of VPG, and "this action changed nothing")."""
-    moved = np.abs(np.asarray(after, dtype=float) - np.asarray(before, dtype=float)) > cfg.change_threshold_m
+    """VPG's change detector: more than ``cfg.change_min_pixels`` cells, known in both, moved more
+    than ``cfg.change_threshold_m`` (the push reward of VPG, and "this action changed nothing")."""
+    before, after = np.asarray(before, dtype=float), np.asarray(after, dtype=float)
+    with np.errstate(invalid="ignore"):
+        moved = np.abs(after - before) > cfg.change_threshold_m  # False where either is NaN
     return int(moved.sum()) > cfg.change_min_pixels
 
 

@@ -82,6 +82,9 @@ class RobotSettings:
             raise UserError("robot.workspace_min must be below robot.workspace_max on every axis")
         if not self.within_joint_limits(np.asarray(self.home_joints)):
             raise UserError("robot.home_joints lie outside robot.joint_lower/joint_upper")
+        if not self.within_workspace(np.asarray(self.place_pose[:3])):
+            raise UserError(f"robot.place_pose {list(self.place_pose[:3])} lies outside the workspace box "
+                            f"{list(self.workspace_min)}..{list(self.workspace_max)}")
 
     def within_joint_limits(self, joints: np.ndarray) -> bool:
         return bool(np.all(joints >= self.joint_lower) and np.all(joints <= self.joint_upper))

@@ -40,7 +40,7 @@ def bench_train(args: argparse.Namespace) -> dict[str, Any]:
     from stablegrasp.config import load_config
     from stablegrasp.world.scene_cache import CACHE_ENV
 
-    cfg = load_config(args.objects)
+    cfg = load_config(args.objects, args.set)
     entries = []
     saved = os.environ.get(CACHE_ENV)
     try:

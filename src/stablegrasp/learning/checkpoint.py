@@ -19,9 +19,12 @@ import torch
 from stablegrasp.errors import UserError
 from stablegrasp.storage import atomic_write
 
-CHECKPOINT_FORMAT = "stablegrasp-checkpoint-1"
-# Settings that may differ on resume: a resumed run may be given a longer --steps.
-RESUMABLE_CHANGES = ("steps",)
+# 2: networks of three input channels and a state with unknown cells (0.4.0)
+CHECKPOINT_FORMAT = "stablegrasp-checkpoint-2"
+# Settings that may differ on resume: a resumed run may be given a longer --steps, and a greedy curve
+# (which measures the policy and changes nothing it learns) may be started, spaced or stopped anew;
+# each point records its own episode count.
+RESUMABLE_CHANGES = ("steps", "eval_every", "eval_episodes", "until_converged")
 
 
 def atomic_torch_save(obj: Any, path: Path) -> None:
@@ -42,6 +45,9 @@ def load_checkpoint(path: Path, settings: dict[str, Any], unused: tuple[str, ...
         data = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # a truncated or foreign file fails in many ways inside torch
         raise UserError(f"{path}: checkpoint is corrupt or unreadable ({type(exc).__name__})") from None
+    if isinstance(data, dict) and data.get("format") == "stablegrasp-checkpoint-1":
+        raise UserError(f"{path}: a checkpoint from before 0.4.0, whose state and networks this version "
+                        "does not use: start the run again")
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT or "state" not in data:
         raise UserError(f"{path}: not a stablegrasp checkpoint (expected format {CHECKPOINT_FORMAT})")
     difference = first_difference(data.get("settings", {}), settings, ignore=RESUMABLE_CHANGES + unused)

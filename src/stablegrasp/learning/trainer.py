@@ -27,7 +27,8 @@ every ``learning.actor_sync_every`` of its actions, while this process learns on
 Phases (method ``ours``): (1) grasps only, target alone at the centre ("alone" scenes), only the grasp
 network learns, until the rolling grasp success over the last ``phase1_window`` grasps reaches
 ``phase1_success`` or ``phase1_max_steps`` actions have passed -- checked at episode ends; (2)
-clutter, both primitives, both networks. VPG: phase 2 from the first step. ε decays linearly from
+clutter, both primitives, both networks. VPG: phase 2 from the first step, as VPG's paper trains it;
+``two_phase`` gives VPG the paper's phase 1 too (VPG's rewards and rule, our phases). ε decays linearly from
 ``epsilon_start`` to ``epsilon_end`` over ``epsilon_decay_steps`` actions, restarting with each phase
 (phase 2 has a push network to learn from scratch).
 
@@ -37,17 +38,27 @@ Seeds: the training scene of episode e in a run with seed S has seed
 ``TRAIN_SEED_BASE + S * SEEDS_PER_RUN + e`` (>= 1,000,000); evaluation uses seeds 0, 1, 2, ...,
 so the two never overlap (:func:`training_scene_seed` refuses an episode past ``SEEDS_PER_RUN``).
 
-Run directory: settings.json, actions.jsonl (one line per action), checkpoint.pt (atomic, at the
-first episode end after every ``checkpoint_every`` actions, and at the end), weights.pt (the
-policy, after every checkpoint), learning_curves.png. A resumed run keeps the step count, ε, replay,
-each rollout's next episode and the log up to the checkpoint; an episode that was under way at the
-checkpoint is not continued (its rollout starts its next one).
+Greedy curve (``eval_every`` > 0): every ``eval_every`` actions, and after the last, the learner
+evaluates the greedy policy as it stands on the same ``eval_episodes`` fixed scenes (a seed range no
+other run uses; the evaluator is the caller's, :func:`stablegrasp.evaluation.evaluate.greedy_curve_evaluator`)
+and records target and grasp success with their 95% intervals. ``until_converged`` ends the run once
+the last three points agree within their intervals (:func:`stablegrasp.learning.curves.intervals_agree`);
+``steps`` is then the cap.
+
+Run directory: settings.json, actions.jsonl (one line per action), checkpoint.pt (atomic: at the
+start, at the first episode end after every ``checkpoint_every`` actions, on Ctrl-C and at the end),
+weights.pt (the policy of the newest checkpoint, rewritten on resume), learning_curves.png; with a
+greedy curve, greedy_curve.json and greedy_curve.png. A resumed run keeps the step count, ε, replay,
+each rollout's next episode and the log up to the checkpoint (trimmed atomically; a line cut off by a
+kill is dropped with a warning); an episode that was under way at the checkpoint is not continued
+(its rollout starts its next one). Temporary files a kill left mid-write are removed at the next start.
 """
 
 from __future__ import annotations
 
 import json
 import random
+import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -59,13 +70,14 @@ import torch.nn.functional as F
 
 from stablegrasp import __version__
 from stablegrasp.config import ObjectSetConfig, config_to_dict
+from stablegrasp.errors import UserError
 from stablegrasp.learning.checkpoint import load_checkpoint, save_checkpoint
-from stablegrasp.learning.curves import plot_learning_curves
+from stablegrasp.learning.curves import intervals_agree, plot_greedy_curve, plot_learning_curves
 from stablegrasp.learning.replay import ReplayBuffer
 from stablegrasp.learning.rollout import SEEDS_PER_RUN, TRAIN_SEED_BASE, Rollout, Transition, training_scene_seed
 from stablegrasp.policy.agent import Agent
 from stablegrasp.policy.selection import GRASP, PRIMITIVE_NAMES, PUSH
-from stablegrasp.storage import write_json
+from stablegrasp.storage import remove_stale_temporaries, write_json, write_text
 from stablegrasp.world.env import GraspEnv
 
 __all__ = ["SEEDS_PER_RUN", "TRAIN_SEED_BASE", "StepTimes", "TrainSettings", "Trainer", "epsilon_at",
@@ -84,6 +96,15 @@ class TrainSettings:
     seed: int = 0
     depth_noise: str | None = None  # wrist camera noise model (l515, d435) or None
     workers: int = 0  # Ray rollout actors; 0: act in this process
+    eval_every: int = 0  # actions between greedy-curve points; 0: no greedy curve
+    eval_episodes: int = 50  # scenes of each greedy-curve point
+    until_converged: bool = False  # stop when the greedy curve has converged (steps is the cap)
+    two_phase: bool | None = None  # phase 1 first (grasps, target alone); None: the method's own (ours yes, VPG no)
+
+    @property
+    def phase1(self) -> bool:
+        """Whether the run starts with the paper's phase 1."""
+        return self.method == "ours" if self.two_phase is None else self.two_phase
 
 
 def resolved_settings(cfg: ObjectSetConfig, settings: TrainSettings) -> dict[str, Any]:
@@ -151,12 +172,19 @@ class Trainer:
         start_phase: int | None = None,
         device: str = "cpu",
         ray_address: str | None = None,
+        greedy_eval: Callable[[Agent], dict] | None = None,
     ) -> None:
         """``make_env(cfg, reward)``: the environment factory of the in-process rollout (tests pass one
         with a fake cell); ``start_phase``: begin in this phase instead of the method's first
         (benchmarks time phase 2); ``device``: where the learner's networks live (cpu, cuda);
-        ``ray_address``: the Ray cluster of the actors (None: a local Ray started for the run)."""
+        ``ray_address``: the Ray cluster of the actors (None: a local Ray started for the run);
+        ``greedy_eval(agent)``: one greedy-curve point, needed when ``settings.eval_every`` > 0."""
+        if settings.eval_every > 0 and greedy_eval is None:
+            raise ValueError("settings.eval_every needs a greedy_eval")
+        if settings.until_converged and settings.eval_every <= 0:
+            raise ValueError("settings.until_converged needs settings.eval_every > 0")
         self.cfg, self.settings, self.out = cfg, settings, Path(out_dir)
+        self.greedy_eval = greedy_eval
         self.resolved = resolved_settings(cfg, settings)
         self.device, self.ray_address = torch.device(device), ray_address
         torch.manual_seed(settings.seed)
@@ -177,7 +205,7 @@ class Trainer:
         self._make_env = make_env
         # Progress, all saved in checkpoints.
         self.step = 0
-        self.phase = start_phase or (1 if settings.method == "ours" else 2)
+        self.phase = start_phase or (1 if settings.phase1 else 2)
         self.phase_start_step = 0
         self.phase2_start_step: int | None = None if self.phase == 1 else 0
         self.episode = 0  # episodes ended
@@ -187,33 +215,59 @@ class Trainer:
         self.times: list[StepTimes] = []
         self.reset_seconds: list[float] = []  # building each episode's scene (not part of a step)
         self.arrivals: list[float] = []  # perf_counter when each action of this process reached the learner
+        self.curve: list[dict] = []  # greedy-curve points
         self.last_checkpoint_step = 0
         self.source: ActionSource | None = None
 
     # -- the loop ------------------------------------------------------------------------------------
 
     def run(self, *, progress: bool = True) -> None:
+        """Train to ``steps`` actions (or convergence). Ctrl-C (KeyboardInterrupt) saves a checkpoint
+        first, so that ``--resume`` goes on from the last action."""
+        remove_stale_temporaries(self.out)
         write_json(self.out / "settings.json", self.resolved)
+        if self.step == 0:  # a checkpoint from the start: a run killed at any moment resumes
+            self.save()
         bar = _progress_bar(self.settings.steps, self.step, progress)
         log = (self.out / "actions.jsonl").open("a")
         try:
             self.source = self._open_source()
-            while self.step < self.settings.steps:
+            while self.step < self.settings.steps and not self.converged():
                 epsilon = epsilon_at(self.step - self.phase_start_step, self.cfg)
                 for transition in self.source.collect(epsilon, self.phase):
-                    if self.step >= self.settings.steps:
-                        break  # actors may send more than the budget; what is left over is dropped
+                    if self.step >= self.settings.steps or self.converged():
+                        break  # actors may send more than the run needs; what is left over is dropped
                     self._consume(transition, log)
                     bar.update(1)
                     bar.set_postfix_str(self._postfix(self.times[-1]))
+                    if self.settings.eval_every > 0 and self.step % self.settings.eval_every == 0:
+                        self._greedy_point()
+        except KeyboardInterrupt:
+            log.flush()
+            self.save()
+            raise
         finally:
             log.close()
             bar.close()
             if self.source is not None:
                 self.source.close()
+        if self.settings.eval_every > 0 and (not self.curve or self.curve[-1]["step"] != self.step):
+            self._greedy_point()
         self.save()
         plot_learning_curves(self.episodes, self.grasps, self.out / "learning_curves.png",
                              title=self._title(), phase2_start=self.phase2_start_step)
+
+    def converged(self) -> bool:
+        """Whether the run asked to stop at convergence and its greedy curve has converged."""
+        return self.settings.until_converged and intervals_agree(self.curve)
+
+    def _greedy_point(self) -> None:
+        """Evaluate the greedy policy as it stands; keep and draw the point."""
+        self.curve.append({"step": self.step, **self.greedy_eval(self.agent)})
+        write_json(self.out / "greedy_curve.json", {"points": self.curve, "converged": intervals_agree(self.curve),
+                                                    "eval_every": self.settings.eval_every})
+        plot_greedy_curve(self.curve, self.out / "greedy_curve.png", title=self._title(),
+                          phase2_start=self.phase2_start_step)
 
     def _open_source(self) -> ActionSource:
         if self.settings.workers == 0:
@@ -340,7 +394,8 @@ class Trainer:
     def _title(self) -> str:
         s = self.settings
         off = [name for name, on in (("gate", s.entropy_gate), ("prior", s.action_prior), ("stability", s.stability_reward)) if not on]
-        return f"{self.cfg.name} / {s.method}" + (f" (no {', no '.join(off)})" if off and s.method == "ours" else "")
+        phases = " (two phases)" if s.method == "vpg" and s.phase1 else ""
+        return f"{self.cfg.name} / {s.method}{phases}" + (f" (no {', no '.join(off)})" if off and s.method == "ours" else "")
 
     # -- checkpoints ---------------------------------------------------------------------------------
 
@@ -358,6 +413,7 @@ class Trainer:
             "next_episodes": list(self.next_episodes),
             "episodes": self.episodes,
             "grasps": self.grasps,
+            "curve": self.curve,
             "times": [asdict(t) for t in self.times],
             "rng": {
                 "replay": self.rng.bit_generator.state,
@@ -385,6 +441,7 @@ class Trainer:
         self.next_episodes = [int(e) for e in state["next_episodes"]]
         self.episodes = [(int(s), bool(h)) for s, h in state["episodes"]]
         self.grasps = [(int(s), bool(h)) for s, h in state["grasps"]]
+        self.curve = list(state.get("curve", []))  # none in checkpoints from before the greedy curve
         self.times = [StepTimes(**t) for t in state["times"]]
         self.rng.bit_generator.state = state["rng"]["replay"]
         self.agent.rng.bit_generator.state = state["rng"]["agent"]
@@ -393,14 +450,28 @@ class Trainer:
         random.setstate((py[-2], tuple(py[:-2]), py[-1]))
         self.last_checkpoint_step = self.step
         _truncate_log(self.out / "actions.jsonl", self.step)
+        # A kill between the checkpoint and the weights file leaves weights older than the checkpoint.
+        self.agent.save(self.out / "weights.pt")
 
 
 def _truncate_log(path: Path, last_step: int) -> None:
-    """Drop log lines written after the checkpoint (they will be redone)."""
+    """Drop log lines written after the checkpoint (they will be redone), atomically; a cut-off last
+    line (a kill mid-write) is dropped with a warning, a damaged line before it is a UserError."""
     if not path.is_file():
         return
-    kept = [line for line in path.read_text().splitlines() if line.strip() and json.loads(line)["step"] <= last_step]
-    path.write_text("".join(line + "\n" for line in kept))
+    lines = [line for line in path.read_text(errors="replace").splitlines() if line.strip()]
+    kept = []
+    for number, line in enumerate(lines, 1):
+        try:
+            step = json.loads(line)["step"]
+        except (json.JSONDecodeError, KeyError, TypeError):
+            if number < len(lines):
+                raise UserError(f"{path}: line {number} is not an action record; the log is damaged") from None
+            print(f"{path}: dropped its cut-off last line (the run was killed while writing it)", file=sys.stderr)
+            continue
+        if step <= last_step:
+            kept.append(line)
+    write_text(path, "".join(line + "\n" for line in kept))
 
 
 def _progress_bar(total: int, initial: int, enabled: bool):

@@ -32,7 +32,7 @@ import cv2
 import numpy as np
 
 from stablegrasp.config import ObjectSetConfig
-from stablegrasp.geometry.feasibility import fixture_clear
+from stablegrasp.geometry.feasibility import action_mask
 from stablegrasp.geometry.heightmap import HeightmapGrid, SurfaceBounds
 from stablegrasp.perception.detect import Detection
 from stablegrasp.perception.tracking import Tracker
@@ -237,8 +237,8 @@ class TaskPlanner:
 
     def _act(self, heightmap: np.ndarray, grid: HeightmapGrid, report: TargetReport,
              excluded: Sequence[Decision]) -> tuple[StepRecord, Decision]:
-        feasible = fixture_clear(grid, self.cell.surface_bounds, self.agent.rotations,
-                                 self.cfg.primitive.push_length_m)
+        feasible = action_mask(heightmap, grid, self.cell.surface_bounds, self.agent.rotations,
+                               self.cfg.primitive.push_length_m)
         action = self.agent.act(heightmap, excluded=excluded, feasible=feasible)
         d = action.decision
         pose = action_pose(d.primitive, d.rotation, d.row, d.col, heightmap, grid, self.agent.rotations,

@@ -9,7 +9,10 @@ above the work surface:
                                                          surface point, never below the work surface
     push   z = surface_z + s + push_height_m             the closed fingertips skim above the point
 
-(VPG clamps its grasps to the workspace floor in the same way.)
+(VPG clamps its grasps to the workspace floor in the same way.) An unknown cell (NaN) is never chosen
+while the feasibility mask allows anything else; if it is, s is the highest known height of the
+heightmap (:func:`~stablegrasp.geometry.heightmap.height_at`), so that the gripper stops above
+whatever it could not see rather than dive into it.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from stablegrasp.config import PrimitiveConfig
-from stablegrasp.geometry.heightmap import HeightmapGrid, yaw_of_rotation
+from stablegrasp.geometry.heightmap import HeightmapGrid, height_at, yaw_of_rotation
 from stablegrasp.policy.selection import GRASP
 
 
@@ -35,7 +38,7 @@ def action_pose(
     """World pose (x, y, z, yaw) of primitive ``primitive`` at cell (row, col) and rotation ``k``."""
     x, y = grid.pixel_to_world(row, col)
     yaw = float(yaw_of_rotation(k, rotations))
-    height = float(heightmap[row, col])
+    height = height_at(heightmap, row, col)
     if primitive == GRASP:
         z = surface_z + max(height - cfg.grasp_depth_m, 0.0)
     else:

@@ -44,7 +44,9 @@ from stablegrasp.policy.selection import (
     select,
 )
 
-WEIGHTS_FORMAT = "stablegrasp-weights-1"
+# 2: the state knows its unknown cells (a third input channel, 0.4.0); files of format 1 hold
+# networks of two input channels that no longer match the state.
+WEIGHTS_FORMAT = "stablegrasp-weights-2"
 NETWORK_WIDTH = 32
 
 
@@ -203,6 +205,9 @@ def read_weights(path: Path) -> dict[str, Any]:
         data = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises many kinds for a damaged file
         raise UserError(f"{path}: not a readable weights file ({type(exc).__name__})") from None
+    if isinstance(data, dict) and data.get("format") == "stablegrasp-weights-1":
+        raise UserError(f"{path}: weights from before 0.4.0, whose state read unseen cells as bare table; "
+                        "they do not fit this version's networks: train again")
     if not isinstance(data, dict) or data.get("format") != WEIGHTS_FORMAT:
         raise UserError(f"{path}: not a stablegrasp weights file (expected format {WEIGHTS_FORMAT})")
     return data

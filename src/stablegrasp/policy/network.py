@@ -7,8 +7,12 @@ image's +column axis; the network scores every pixel for that canonical gripper 
 is rotated back by +θ_k. All R rotations go through the network as ONE batch.
 
 Input channels, per rotated pixel:
-  0. height above the work surface divided by ``entropy.max_height_m`` (so about 0..1 for every set),
-  1. where the centre is. The state is centred on the target by construction; this fixed channel tells
+  0. height above the work surface divided by ``entropy.max_height_m`` (so about 0..1 for every set);
+     0 on unknown cells,
+  1. unknown: 1 where the camera saw nothing (the heightmap's NaN: a shadow, a dropout), else 0. A
+     network that read shadows as bare table (0 height, the first shipped weights) could not tell
+     "nothing there" from "nothing seen", and grasped or pushed into the shadow of a tall neighbour,
+  2. where the centre is. The state is centred on the target by construction; this fixed channel tells
      the otherwise translation-invariant network where that is. It is the same for every state, so it
      is no target mask (the paper uses none). ``centre_channel="proximity"`` (the default):
      exp(-r^2 / 2 sigma^2), r the distance from the centre and sigma = ``PROXIMITY_SIGMA`` of half the
@@ -28,7 +32,7 @@ stay aligned with the pixel centres they summarise (``align_corners=False``).
 
 Sizes (``parameter_count``; input ``N x N`` is ``heightmap.pixels``, canvas ``P x P``):
 suspension, ycb and blocks 80x80 (canvas 120), teeth 60x60 (canvas 88);
-each network has 117,553 parameters (width 32), both together 235,106.
+each network has 117,809 parameters (width 32), both together 235,618.
 """
 
 from __future__ import annotations
@@ -39,7 +43,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-CHANNELS = 2  # normalised height, where the centre is
+CHANNELS = 3  # normalised height, unknown, where the centre is
 DOWNSAMPLE = 8  # three stride-2 layers
 CENTRE_CHANNELS = ("proximity", "radius")
 PROXIMITY_SIGMA = 0.35  # of half the heightmap side: about 1 at the target, 0.02 at the box's edge
@@ -112,14 +116,16 @@ class RotatedQ(nn.Module):
         return ks.to(torch.float32) * (2.0 * math.pi / self.rotations)
 
     def canonical(self, heightmap: torch.Tensor, ks: torch.Tensor) -> torch.Tensor:
-        """Network input (B, CHANNELS, P, P): the heightmap (N, N) metres -- or one heightmap per
-        rotation, (B, N, N) -- rotated by -θ_k, padded."""
+        """Network input (B, CHANNELS, P, P): the heightmap (N, N) metres, NaN where unknown -- or one
+        heightmap per rotation, (B, N, N) -- rotated by -θ_k, padded (padding is known bare surface)."""
         n, p = self.pixels, self.canvas
-        height = (heightmap / self.max_height_m).reshape(-1, 1, n, n).expand(len(ks), 1, n, n)
+        unknown = torch.isnan(heightmap)
+        height = torch.where(unknown, 0.0, heightmap) / self.max_height_m
+        image = torch.stack([height, unknown.to(height.dtype)], dim=-3).reshape(-1, 2, n, n).expand(len(ks), 2, n, n)
         # Canvas cell p' samples the heightmap at (P/N) Rot(θ) p' (normalised coordinates).
-        grid = F.affine_grid(_rotation_thetas(self._yaws(ks).to(heightmap.device), p / n), [len(ks), 1, p, p],
+        grid = F.affine_grid(_rotation_thetas(self._yaws(ks).to(heightmap.device), p / n), [len(ks), 2, p, p],
                              align_corners=False)
-        rotated = F.grid_sample(height, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+        rotated = F.grid_sample(image, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
         x = torch.cat([rotated, self.centre.expand(len(ks), 1, p, p)], dim=1)
         return x.contiguous(memory_format=torch.channels_last)
 

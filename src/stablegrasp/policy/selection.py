@@ -24,7 +24,9 @@ VPG's rule: no gate and no prior; the primitive whose Q map has the larger maxim
 Ablations switch the gate (then the larger maximum of the raw Q maps chooses the primitive) or the
 prior (then a grasp is the plain argmax of Q) off one at a time.
 
-Arrays: Q maps are (R, N, N) indexed [rotation k, row, col]; the heightmap is (N, N).
+Arrays: Q maps are (R, N, N) indexed [rotation k, row, col]; the heightmap is (N, N), NaN where a
+cell is unknown. An unknown cell adds no height term and is not occupied; the feasibility mask
+(:func:`stablegrasp.geometry.feasibility.action_mask`) keeps every primitive off it.
 
 ``excluded``: actions a caller rules out (those that were refused or changed nothing in this very
 state, :mod:`stablegrasp.policy.repeat`): each removes its primitive's pixels within
@@ -78,8 +80,9 @@ class Decision:
 
 
 def occupied_cells(heightmap: np.ndarray) -> np.ndarray:
-    """AP(s) of eq. 4 as a boolean (N, N) mask."""
-    return np.asarray(heightmap) > OCCUPIED_M
+    """AP(s) of eq. 4 as a boolean (N, N) mask: known cells above OCCUPIED_M (an unknown cell, NaN,
+    is not occupied: the prior only draws grasps to what the camera saw)."""
+    return np.nan_to_num(np.asarray(heightmap, dtype=np.float32), nan=0.0) > OCCUPIED_M
 
 
 def grasp_scores(grasp_q: np.ndarray, heightmap: np.ndarray, rule: SelectionRule) -> np.ndarray:
@@ -87,7 +90,8 @@ def grasp_scores(grasp_q: np.ndarray, heightmap: np.ndarray, rule: SelectionRule
     if not rule.action_prior:
         return grasp_q
     occupied = occupied_cells(heightmap)[None]
-    height = np.clip(np.asarray(heightmap, dtype=np.float32), 0.0, rule.max_height_m) / rule.prior_height_unit_m
+    height = np.clip(np.nan_to_num(np.asarray(heightmap, dtype=np.float32), nan=0.0), 0.0, rule.max_height_m)
+    height /= rule.prior_height_unit_m
     # Grasp labels are never negative, so Q < 0 is an untrained network's artefact; clipped, an
     # occupied cell can never score below the bare table, which is what AP means.
     return np.maximum(grasp_q, 0.0) * occupied + height[None]

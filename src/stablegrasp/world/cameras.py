@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 
 from stablegrasp.config import CameraConfig
-from stablegrasp.geometry.heightmap import Intrinsics
+from stablegrasp.geometry.heightmap import Intrinsics, pixels_seeing
 from stablegrasp.world.cell import SIDE_CAMERA_SIZE, CellIndex, side_intrinsics
 
 _MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
@@ -83,17 +83,8 @@ class WristDepthCamera:
 
     def region_seeing(self, corners_world: np.ndarray, margin_px: int = 2) -> tuple[slice, slice]:
         """The pixel rectangle (rows, cols) that sees every point of the convex hull of these world
-        points (K, 3), widened by ``margin_px``; the whole image when a point lies behind the camera."""
-        camera_T_world = np.linalg.inv(self.pose())
-        p = corners_world @ camera_T_world[:3, :3].T + camera_T_world[:3, 3]
-        h, w = self._intrinsics.height, self._intrinsics.width
-        if np.any(p[:, 2] <= 1e-6):
-            return slice(0, h), slice(0, w)
-        u = self._intrinsics.fx * p[:, 0] / p[:, 2] + self._intrinsics.cx
-        v = self._intrinsics.fy * p[:, 1] / p[:, 2] + self._intrinsics.cy
-        c0, c1 = max(0, int(np.floor(u.min())) - margin_px), min(w, int(np.ceil(u.max())) + 1 + margin_px)
-        r0, r1 = max(0, int(np.floor(v.min())) - margin_px), min(h, int(np.ceil(v.max())) + 1 + margin_px)
-        return slice(r0, max(r0, r1)), slice(c0, max(c0, c1))
+        points (K, 3), widened by ``margin_px`` (:func:`~stablegrasp.geometry.heightmap.pixels_seeing`)."""
+        return pixels_seeing(corners_world, self._intrinsics, self.pose(), margin_px)
 
 
 class SideCamera:

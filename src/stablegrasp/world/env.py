@@ -33,7 +33,7 @@ import numpy as np
 from stablegrasp.config import ObjectSetConfig
 from stablegrasp.errors import UserError
 from stablegrasp.geometry.entropy import heightmap_entropy
-from stablegrasp.geometry.feasibility import fixture_clear
+from stablegrasp.geometry.feasibility import action_mask
 from stablegrasp.geometry.heightmap import HeightmapGrid, heightmap_from_depth
 from stablegrasp.learning.rewards import Outcome, RewardFn
 from stablegrasp.policy.action import action_pose
@@ -182,8 +182,9 @@ class GraspEnv(gym.Env):
 
     def action_mask(self) -> np.ndarray | None:
         """(2, R, N, N) mask of the actions on the current observation that the cell's fixtures leave
-        room for (:func:`stablegrasp.geometry.feasibility.fixture_clear`); None when all are."""
-        return fixture_clear(self._grid, self.sim.surface_bounds, self.cfg.learning.rotations, self.cfg.primitive.push_length_m)
+        room for, on known cells (:func:`stablegrasp.geometry.feasibility.action_mask`); None when all are."""
+        return action_mask(self._heightmap, self._grid, self.sim.surface_bounds, self.cfg.learning.rotations,
+                           self.cfg.primitive.push_length_m)
 
     def pose_of(self, primitive: int, k: int, row: int, col: int) -> tuple[float, float, float, float]:
         """World pose (x, y, z, yaw) of an action on the current observation (:mod:`stablegrasp.policy.action`)."""

@@ -40,7 +40,7 @@ import numpy as np
 from stablegrasp.config import OBJECT_SETS, ObjectSetConfig, load_config
 from stablegrasp.errors import UserError
 from stablegrasp.storage import write_json
-from stablegrasp.geometry.heightmap import HeightmapGrid, yaw_of_rotation
+from stablegrasp.geometry.heightmap import HeightmapGrid, height_at, yaw_of_rotation
 
 PUSH_CLEARANCE_M = 0.02  # the push starts this far before the object's near side (closed fingers included)
 MAX_SEEDS = 2000  # scene seeds tried while looking for enough targets of every class
@@ -118,7 +118,7 @@ def _aim(cell, cfg: ObjectSetConfig, x: float, y: float) -> tuple[float, float, 
     grid = HeightmapGrid(cfg.heightmap, (x, y))
     row, col = (int(v) for v in grid.world_to_pixel(x, y))
     cx, cy = grid.pixel_to_world(row, col)
-    return float(cx), float(cy), float(heightmap[row, col])
+    return float(cx), float(cy), height_at(heightmap, row, col)
 
 
 def oracle_grasp_pose(cell, cfg: ObjectSetConfig, target: int, model) -> tuple[float, float, float, float]:
@@ -163,7 +163,7 @@ def check_push(cell, cfg: ObjectSetConfig, scene, yaw: float, report: ClassRepor
     grid = HeightmapGrid(cfg.heightmap, (float(com[0]), float(com[1])))
     row, col = (int(v) for v in grid.world_to_pixel(sx, sy))
     px, py = (float(v) for v in grid.pixel_to_world(row, col))
-    z = cell.surface_z + float(heightmap[row, col]) + cfg.primitive.push_height_m
+    z = cell.surface_z + height_at(heightmap, row, col) + cfg.primitive.push_height_m
     start = time.perf_counter()
     outcome = cell.push(px, py, z, yaw)
     report.push_wall_s.append(time.perf_counter() - start)

@@ -183,7 +183,7 @@ class SimCell:
         inside = ((centre[:, 0] + half[:, 0] > x0) & (centre[:, 0] - half[:, 0] < x1)
                   & (centre[:, 1] + half[:, 1] > y0) & (centre[:, 1] - half[:, 1] < y1))
         top = float((centre[inside, 2] + half[inside, 2]).max(initial=self.surface_z))
-        return np.array([(x, y, z) for x in (x0, x1) for y in (y0, y1) for z in (self.surface_z, top)])
+        return grid.column(self.surface_z, top)
 
     def view_joints(self, center_xy: tuple[float, float]) -> np.ndarray:
         """Arm joints that put the wrist camera capture_height_m above center_xy looking straight down
