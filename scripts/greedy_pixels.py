@@ -5,8 +5,9 @@
 For ``--scenes`` development scenes (seeds 800,000 + i, in clutter) it prints the heightmap pixel of
 the greedy grasp -- the argmax of the grasp Q maps over every rotation, as VPG's rule takes it -- of
 the policy in ``--policy`` and of the same method's networks as its trainer initialises them (torch
-and Python seeded with the run's seed), with their distance from the heightmap's centre (the target)
-and the range of the grasp Q values. A VPG run explores by executing a random primitive at its greedy
+and Python seeded with the run's seed), with their distance from the heightmap's centre (the target),
+the range of the grasp Q values and the largest push Q (VPG's rule grasps only when the grasp maximum
+is the larger). A VPG run explores by executing a random primitive at its greedy
 pixel, so where the untrained networks put that pixel decides where its first grasps go.
 """
 
@@ -47,11 +48,12 @@ def main() -> None:
         obs, _ = env.reset(seed=800_000 + i)
         cells = []
         for name, agent in (("initial", fresh), ("trained", trained)):
-            _, grasp_q = agent.q_maps(obs["heightmap"])
+            push_q, grasp_q = agent.q_maps(obs["heightmap"])
             _, row, col = np.unravel_index(int(np.argmax(grasp_q)), grasp_q.shape)
             centre_q = float(grasp_q[:, n // 2 - 1:n // 2 + 1, n // 2 - 1:n // 2 + 1].max())
             cells.append(f"{name} ({row:2d}, {col:2d}) {np.hypot(row + 0.5 - n / 2, col + 0.5 - n / 2):4.1f} px off, "
-                         f"Q {grasp_q.min():+.3f}..{grasp_q.max():+.3f}, at the centre {centre_q:+.3f}")
+                         f"Q {grasp_q.min():+.3f}..{grasp_q.max():+.3f}, at the centre {centre_q:+.3f}, "
+                         f"push Q max {push_q.max():+.3f}")
         print(f"seed {800_000 + i}: " + " | ".join(cells), flush=True)
 
 

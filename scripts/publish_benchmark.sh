@@ -1,23 +1,29 @@
 #!/usr/bin/env bash
-# Copy what the benchmark wrote into the tracked tree: weights into the package, JSON/PNG into benchmarks/.
+# Copy what a benchmark wrote into the tracked tree: weights into the package, JSON/PNG into benchmarks/.
+#   scripts/publish_benchmark.sh [RUNS_DIR [DEST]]    (default runs/benchmark -> benchmarks/diagnosis)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-for dir in runs/benchmark/*/*/; do
+runs=${1:-runs/benchmark}
+dest=${2:-benchmarks/diagnosis}
+for dir in "$runs"/*/*/; do
   set_name=$(basename "$(dirname "$dir")"); variant=$(basename "$dir")
   [ -f "$dir/evaluation.json" ] || continue
-  mkdir -p "src/stablegrasp/weights/$set_name" "benchmarks/diagnosis/$set_name/$variant"
+  mkdir -p "src/stablegrasp/weights/$set_name" "$dest/$set_name/$variant"
   case $variant in  # the package ships the two methods; ablation weights stay with their results
     ours|vpg) cp "$dir/weights.pt" "src/stablegrasp/weights/$set_name/$variant.pt" ;;
-    *) cp "$dir/weights.pt" "benchmarks/diagnosis/$set_name/$variant/weights.pt" ;;
+    *) cp "$dir/weights.pt" "$dest/$set_name/$variant/weights.pt" ;;
   esac
-  cp "$dir/evaluation.json" "$dir/settings.json" "$dir/learning_curves.png" "benchmarks/diagnosis/$set_name/$variant/"
-  gzip -nc "$dir/actions.jsonl" > "benchmarks/diagnosis/$set_name/$variant/actions.jsonl.gz"
+  cp "$dir/evaluation.json" "$dir/settings.json" "$dir/learning_curves.png" "$dest/$set_name/$variant/"
+  for f in greedy_curve.json greedy_curve.png; do [ -f "$dir/$f" ] && cp "$dir/$f" "$dest/$set_name/$variant/"; done
+  gzip -nc "$dir/actions.jsonl" > "$dest/$set_name/$variant/actions.jsonl.gz"
 done
-for f in runs/benchmark/*/results.json runs/benchmark/*/learning_curves.png; do
-  s=$(basename "$(dirname "$f")"); mkdir -p "benchmarks/diagnosis/$s"; cp "$f" "benchmarks/diagnosis/$s/"
+for f in "$runs"/*/results.json "$runs"/*/learning_curves.png "$runs"/*/greedy_curves.png; do
+  [ -f "$f" ] || continue
+  s=$(basename "$(dirname "$f")"); mkdir -p "$dest/$s"; cp "$f" "$dest/$s/"
 done
 .venv/bin/python -c "
+import sys
 from pathlib import Path
 from stablegrasp.evaluation.benchmark import collect
-collect(Path('runs/benchmark'))"
-cp runs/benchmark/results.json runs/benchmark/results.md benchmarks/diagnosis/
+collect(Path(sys.argv[1]))" "$runs"
+cp "$runs/results.json" "$runs/results.md" "$dest/"

@@ -83,3 +83,8 @@ def test_output_paths_are_checked_before_the_work(tmp_path, capsys):
         assert main(argv) == 2, argv
         err = capsys.readouterr().err
         assert message in err and err.count("\n") == 1, (argv, err)
+    from stablegrasp.storage import check_output
+
+    check_output(a_file, "--json")  # an existing result file is replaced, not refused
+    check_output(tmp_path / "new" / "deeper" / "x.json", "--json")  # folders are made
+    check_output(tmp_path, "--out", folder=True)

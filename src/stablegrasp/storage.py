@@ -48,7 +48,7 @@ def check_output(path: Path | None, flag: str, *, folder: bool = False) -> None:
         raise UserError(f"{flag} {path}: a name in it is longer than {NAME_MAX} bytes")
     if path.exists() and path.is_dir() != folder:
         raise UserError(f"{flag} {path}: is {'a file' if folder else 'a folder'}, not {'a folder' if folder else 'a file'}")
-    existing = path if path.exists() else path.parent
+    existing = path if folder and path.exists() else path.parent  # a file is replaced in its folder
     while not existing.exists():
         existing = existing.parent
     if not existing.is_dir():
