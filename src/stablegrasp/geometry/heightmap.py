@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stablegrasp.config import HeightmapConfig, RewardConfig
+from stablegrasp.errors import UserError
 
 
 @dataclass(frozen=True)
@@ -228,8 +229,6 @@ def check_depth_units(depth: np.ndarray, expected_m: float) -> None:
     surface: some pixel valid, and the median valid depth within a factor DEPTH_SCALE_TOLERANCE of
     ``expected_m``. Depth in millimetres read as metres would otherwise put every point 0.4 km below
     the table and give an all-zero heightmap without a word."""
-    from stablegrasp.errors import UserError
-
     z = np.asarray(depth, dtype=np.float32)
     with np.errstate(invalid="ignore"):
         valid = z[(z > 0) & (z < np.inf)]
