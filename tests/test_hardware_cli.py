@@ -128,3 +128,10 @@ def test_dry_run_arm_plans_and_never_moves():
     assert all(line.startswith("[dry run]") for line in lines)
     refused = primitives.grasp(dry, 0.0, 0.0, -0.2, 0.0, PrimitiveConfig())  # below the table
     assert not refused.executed and "outside the workspace box" in refused.refused
+
+
+def test_a_binary_cell_config_is_one_line(tmp_path):
+    path = tmp_path / "cell.yaml"
+    path.write_bytes(b"\xff\xfe\x00\x01binary")
+    with pytest.raises(UserError, match="not a text file"):
+        load_cell_config(path)

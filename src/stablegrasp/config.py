@@ -269,17 +269,23 @@ def _raw_settings(objects: str) -> tuple[dict[str, Any], str]:
     path = Path(objects)
     if not path.is_file():
         raise UserError(f"config file not found: {objects}")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise UserError(f"{objects}: not a text file (UTF-8 YAML expected)") from None
-    raw = _parse_yaml(text, objects)
+    raw = read_settings_file(path)
     base = raw.pop("base", None)
     if base not in OBJECT_SETS:
         raise UserError(f"{objects}: say which set it starts from with `base: SET` ({', '.join(OBJECT_SETS)}), "
                         f"not {base!r}")
     merged, _ = _raw_settings(base)
     return _merged(merged, raw), objects
+
+
+def read_settings_file(path: Path) -> dict[str, Any]:
+    """The mapping in a UTF-8 YAML file (empty: {}); a binary file, bad YAML or a non-mapping is a
+    UserError naming the file (shared by the object-set and the cell settings)."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise UserError(f"{path}: not a text file (UTF-8 YAML expected)") from None
+    return _parse_yaml(text, str(path))
 
 
 def _parse_yaml(text: str, source: str) -> dict[str, Any]:

@@ -222,6 +222,7 @@ def height_at(heightmap: np.ndarray, row: int, col: int) -> float:
 
 
 DEPTH_SCALE_TOLERANCE = 4.0  # the median valid depth may lie this factor either side of the expected
+DEPTH_CHECK_STRIDE = 7  # the median of every 7th valid pixel: a frame's median in a fraction of the time
 
 
 def check_depth_units(depth: np.ndarray, expected_m: float) -> None:
@@ -229,9 +230,10 @@ def check_depth_units(depth: np.ndarray, expected_m: float) -> None:
     surface: some pixel valid, and the median valid depth within a factor DEPTH_SCALE_TOLERANCE of
     ``expected_m``. Depth in millimetres read as metres would otherwise put every point 0.4 km below
     the table and give an all-zero heightmap without a word."""
-    z = np.asarray(depth, dtype=np.float32)
+    z = np.asarray(depth, dtype=np.float32).ravel()
     with np.errstate(invalid="ignore"):
         valid = z[(z > 0) & (z < np.inf)]
+    valid = valid[::DEPTH_CHECK_STRIDE] if valid.size >= DEPTH_CHECK_STRIDE else valid  # a median needs no more
     if not valid.size:
         raise UserError("the depth image has no valid pixel (all zero, NaN or infinite): is the depth stream on "
                         "and the lens uncovered?")

@@ -15,10 +15,9 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
-import yaml
 from scipy.spatial.transform import Rotation
 
-from stablegrasp.config import OBJECT_SETS, _build
+from stablegrasp.config import OBJECT_SETS, _build, read_settings_file
 from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import SurfaceBounds
 
@@ -237,12 +236,8 @@ def load_cell_config(path: str | Path) -> CellConfig:
     path = Path(path)
     if not path.is_file():
         raise UserError(f"cell config not found: {path}")
-    try:
-        raw = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as exc:
-        line = getattr(getattr(exc, "problem_mark", None), "line", None)
-        raise UserError(f"{path}{f' line {line + 1}' if line is not None else ''}: not valid YAML") from None
-    if isinstance(raw, dict) and "folder" in raw:
+    raw = read_settings_file(path)
+    if "folder" in raw:
         raise UserError(f"{path}: unknown setting 'folder'")
     cfg = _build(CellConfig, raw, str(path))
     cfg = CellConfig(**{f.name: getattr(cfg, f.name) for f in fields(cfg) if f.name != "folder"},
