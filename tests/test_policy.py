@@ -7,7 +7,7 @@ from stablegrasp.config import load_config
 from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import HeightmapGrid, yaw_of_rotation
 from stablegrasp.policy.agent import Agent, resolve_policy
-from stablegrasp.policy.network import RotatedQ, canvas_size
+from stablegrasp.policy.network import QNetwork, RotatedQ, canvas_size
 from stablegrasp.policy.selection import GRASP, PUSH, Decision, SelectionRule, grasp_scores, select
 
 R, N = 16, 40
@@ -151,6 +151,25 @@ def test_weights_round_trip_and_bad_files(tmp_path):
     torch.save(old_format, tmp_path / "old.pt")
     with pytest.raises(UserError, match="before 0.4.0.*train again"):
         Agent.load(tmp_path / "old.pt", cfg)
+    # A file without the padding key is 0.4.0's, whose networks padded with zeros.
+    zeros = Agent(cfg, padding="zeros")
+    zeros.save(tmp_path / "zeros.pt")
+    untagged = torch.load(tmp_path / "zeros.pt", weights_only=True)
+    del untagged["padding"]
+    torch.save(untagged, tmp_path / "untagged.pt")
+    assert np.allclose(zeros.q_maps(hm)[1], Agent.load(tmp_path / "untagged.pt", cfg).q_maps(hm)[1])
+
+
+def test_replicate_padding_gives_the_canvas_edge_no_features_of_its_own():
+    # Bare table (a constant input) must score the same at the canvas edge as inside: with zero
+    # padding the edge cells had their own values, which held an untrained network's maximum.
+    x = torch.zeros(1, 3, 64, 64)
+    with torch.no_grad():
+        torch.manual_seed(0)
+        replicated = QNetwork(padding="replicate")(x)
+        torch.manual_seed(0)
+        zeros = QNetwork(padding="zeros")(x)
+    assert float(replicated.std()) < 1e-6 < 1e-4 < float(zeros.std())
 
 
 def test_unknown_cells_are_their_own_channel_and_never_occupied():

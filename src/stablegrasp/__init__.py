@@ -4,4 +4,4 @@ The data flow (README, "The method as implemented"): perception -> task planner 
 heightmap -> entropy gate -> Q-networks with action prior -> primitive -> reward -> replay -> trainer.
 """
 
-__version__ = "0.4.0"
+__version__ = "0.5.0"

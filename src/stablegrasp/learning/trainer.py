@@ -116,7 +116,8 @@ def resolved_settings(cfg: ObjectSetConfig, settings: TrainSettings) -> dict[str
         "learning_rate": cfg.learning.learning_rate,
         "weight_decay": cfg.learning.weight_decay,
         "loss": "Huber (smooth L1, delta 1) at the executed pixel",
-        "centre_channel": "proximity",  # the networks' second input (policy/network.py)
+        "centre_channel": "proximity",  # the networks' centre input (policy/network.py)
+        "padding": "replicate",  # of the networks' convolutions (policy/network.py)
         "scene_seeds": f"{TRAIN_SEED_BASE} + seed * {SEEDS_PER_RUN} + episode",
         "config": config_to_dict(cfg),
     }

@@ -75,6 +75,7 @@ class Agent:
         threshold: float | None = None,
         prior_height_unit_m: float | None = None,
         centre_channel: str = "proximity",
+        padding: str = "replicate",
         seed: int = 0,
     ) -> None:
         self.cfg = cfg
@@ -88,7 +89,7 @@ class Agent:
             prior_height_unit_m=cfg.learning.prior_height_unit_m if prior_height_unit_m is None else prior_height_unit_m,
         )
         self.nets = QNetworks(cfg.heightmap.pixels, cfg.learning.rotations, cfg.entropy.max_height_m, NETWORK_WIDTH,
-                              centre_channel)
+                              centre_channel, padding)
         self.rng = np.random.default_rng(seed)
 
     def set_threshold(self, nats: float) -> None:
@@ -164,6 +165,7 @@ class Agent:
             "max_height_m": self.cfg.entropy.max_height_m,
             "prior_height_unit_m": self.rule.prior_height_unit_m,
             "centre_channel": self.nets.grasp.centre_channel,
+            "padding": self.nets.grasp.padding,
             "network_width": NETWORK_WIDTH,
         }
 
@@ -192,6 +194,7 @@ class Agent:
             # Files from before the setting divided the prior's heights by max_height_m.
             prior_height_unit_m=data.get("prior_height_unit_m", data["max_height_m"]),
             centre_channel=data.get("centre_channel", "radius"),
+            padding=data.get("padding", "zeros"),  # files of 0.4.0 padded with zeros
             seed=seed,
         )
         agent.nets.load_state_dict(data["state_dict"])

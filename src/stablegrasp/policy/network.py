@@ -30,6 +30,15 @@ the same ``grid_sample`` call.
 Downsampling layers use 4x4 kernels, stride 2, padding 1, so that the centres of low-resolution cells
 stay aligned with the pixel centres they summarise (``align_corners=False``).
 
+Convolutions pad by replicating the border (``padding="replicate"``, the default), not with zeros. The
+canvas padding is bare known surface, so with replication a cell at the canvas edge sees what an
+interior cell of bare table sees. With zero padding (the 0.4.0 weights, ``padding="zeros"``) the
+outermost low-resolution cells, where the heightmap's corners land in the diagonal rotations, had
+features of their own: in an untrained network they held the grasp Q maximum about half the time,
+and VPG, which explores at its greedy pixel, grasped the empty corners for a whole run. Training
+there did not generalise to the rest of the table, the bootstrapped label (0.5 x the next state's
+largest Q) kept the corners above it, and no grasp ever reached an object (docs/diagnosis.md).
+
 Sizes (``parameter_count``; input ``N x N`` is ``heightmap.pixels``, canvas ``P x P``):
 suspension, ycb and blocks 80x80 (canvas 120), teeth 60x60 (canvas 88);
 each network has 117,809 parameters (width 32), both together 235,618.
@@ -46,6 +55,7 @@ from torch import nn
 CHANNELS = 3  # normalised height, unknown, where the centre is
 DOWNSAMPLE = 8  # three stride-2 layers
 CENTRE_CHANNELS = ("proximity", "radius")
+PADDINGS = ("replicate", "zeros")  # of the convolutions; "zeros": weights of 0.4.0
 PROXIMITY_SIGMA = 0.35  # of half the heightmap side: about 1 at the target, 0.02 at the box's edge
 
 
@@ -54,11 +64,11 @@ def canvas_size(pixels: int) -> int:
     return int(math.ceil(pixels * math.sqrt(2.0) / DOWNSAMPLE)) * DOWNSAMPLE
 
 
-def _conv(cin: int, cout: int, *, down: bool) -> nn.Sequential:
+def _conv(cin: int, cout: int, *, down: bool, padding: str) -> nn.Sequential:
     if down:
-        conv = nn.Conv2d(cin, cout, kernel_size=4, stride=2, padding=1)
+        conv = nn.Conv2d(cin, cout, kernel_size=4, stride=2, padding=1, padding_mode=padding)
     else:
-        conv = nn.Conv2d(cin, cout, kernel_size=3, padding=1)
+        conv = nn.Conv2d(cin, cout, kernel_size=3, padding=1, padding_mode=padding)
     return nn.Sequential(conv, nn.ReLU(inplace=True))
 
 
@@ -68,15 +78,17 @@ class QNetwork(nn.Module):
     Input (B, CHANNELS, P, P) with P divisible by 8; output (B, 1, P/8, P/8).
     """
 
-    def __init__(self, width: int = 32) -> None:
+    def __init__(self, width: int = 32, padding: str = "replicate") -> None:
         super().__init__()
+        if padding not in PADDINGS:
+            raise ValueError(f"padding must be one of {PADDINGS}, not {padding!r}")
         w = width
         self.trunk = nn.Sequential(
-            _conv(CHANNELS, w // 2, down=True),
-            _conv(w // 2, w, down=True),
-            _conv(w, 2 * w, down=True),
-            _conv(2 * w, 2 * w, down=False),
-            _conv(2 * w, 2 * w, down=False),
+            _conv(CHANNELS, w // 2, down=True, padding=padding),
+            _conv(w // 2, w, down=True, padding=padding),
+            _conv(w, 2 * w, down=True, padding=padding),
+            _conv(2 * w, 2 * w, down=False, padding=padding),
+            _conv(2 * w, 2 * w, down=False, padding=padding),
         )
         self.head = nn.Sequential(nn.Conv2d(2 * w, w, kernel_size=1), nn.ReLU(inplace=True), nn.Conv2d(w, 1, 1))
 
@@ -95,17 +107,17 @@ class RotatedQ(nn.Module):
     """Wraps a :class:`QNetwork`: heightmap (N, N) + rotation indices -> Q maps (len(ks), N, N)."""
 
     def __init__(self, pixels: int, rotations: int, max_height_m: float, width: int = 32,
-                 centre_channel: str = "proximity") -> None:
+                 centre_channel: str = "proximity", padding: str = "replicate") -> None:
         super().__init__()
         if centre_channel not in CENTRE_CHANNELS:
             raise ValueError(f"centre_channel must be one of {CENTRE_CHANNELS}, not {centre_channel!r}")
-        self.centre_channel = centre_channel
+        self.centre_channel, self.padding = centre_channel, padding
         self.pixels = pixels
         self.rotations = rotations
         self.max_height_m = max_height_m
         self.canvas = canvas_size(pixels)
         # channels_last runs these convolutions about 20% faster on the CPU (oneDNN).
-        self.net = QNetwork(width).to(memory_format=torch.channels_last)
+        self.net = QNetwork(width, padding).to(memory_format=torch.channels_last)
         # Distance from the centre on the canvas, in units of half the heightmap side.
         coords = (torch.arange(self.canvas, dtype=torch.float32) + 0.5 - self.canvas / 2.0) / (pixels / 2.0)
         radius = torch.sqrt(coords[None, :] ** 2 + coords[:, None] ** 2)
@@ -147,10 +159,10 @@ class QNetworks(nn.Module):
     """The push and the grasp network of one policy."""
 
     def __init__(self, pixels: int, rotations: int, max_height_m: float, width: int = 32,
-                 centre_channel: str = "proximity") -> None:
+                 centre_channel: str = "proximity", padding: str = "replicate") -> None:
         super().__init__()
-        self.push = RotatedQ(pixels, rotations, max_height_m, width, centre_channel)
-        self.grasp = RotatedQ(pixels, rotations, max_height_m, width, centre_channel)
+        self.push = RotatedQ(pixels, rotations, max_height_m, width, centre_channel, padding)
+        self.grasp = RotatedQ(pixels, rotations, max_height_m, width, centre_channel, padding)
 
     @property
     def rotations(self) -> int:
