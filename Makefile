@@ -30,6 +30,7 @@ demo: $(STAMP)
 	$(BIN)/stablegrasp demo --objects suspension --seed 0 --out runs/demo --json runs/demo/summary.json
 
 test: $(STAMP)
+	$(BIN)/lint-imports
 	$(BIN)/python -m pytest
 
 clean:

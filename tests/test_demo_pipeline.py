@@ -4,11 +4,11 @@ import numpy as np
 
 from stablegrasp.config import load_config
 from stablegrasp.evaluation.media import EpisodeRecorder, decision_maps, decision_panel
-from stablegrasp.planning.task import TaskPlanner
 from stablegrasp.policy.agent import Agent
+from stablegrasp.task.planner import TaskPlanner
+from stablegrasp.task.sim_workcell import SimWorkcell
 from stablegrasp.world.scenes import make_scene
 from stablegrasp.world.sim import SimCell
-from stablegrasp.world.workcell import SimWorkcell
 
 
 def test_two_decisions_on_the_default_scene(tmp_path):
@@ -39,7 +39,7 @@ def test_two_decisions_on_the_default_scene(tmp_path):
 def test_the_demo_confirms_a_success_only_for_the_object_perception_chose():
     from stablegrasp.cli.demo import _check_targets
     from stablegrasp.interfaces import ObjectState
-    from stablegrasp.planning.task import TargetReport
+    from stablegrasp.task.planner import TargetReport
 
     def at(x, y):
         pose = np.eye(4)

@@ -17,7 +17,7 @@ from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import HeightmapGrid, yaw_of_rotation
 from stablegrasp.interfaces import ObjectState
 from stablegrasp.learning.rewards import make_reward
-from stablegrasp.policy.selection import GRASP, PUSH
+from stablegrasp.primitive import Primitive
 from stablegrasp.world.env import GraspEnv
 from stablegrasp.world.objects.model import Mesh, ObjectModel, Placement, Scene
 
@@ -126,7 +126,7 @@ def test_reset_centres_the_heightmap_on_the_target(cfg):
     assert info["target_id"] == 0 and info["entropy"] > 0
 
 
-@pytest.mark.parametrize("primitive, k, row, col", [(GRASP, 3, 41, 37), (PUSH, 11, 10, 70), (GRASP, 0, 0, 79)])
+@pytest.mark.parametrize("primitive, k, row, col", [(Primitive.GRASP, 3, 41, 37), (Primitive.PUSH, 11, 10, 70), (Primitive.GRASP, 0, 0, 79)])
 def test_action_to_pose_round_trips_through_the_heightmap_mapping(cfg, primitive, k, row, col):
     env = make_env(cfg)
     obs, _ = env.reset(seed=1)
@@ -134,11 +134,11 @@ def test_action_to_pose_round_trips_through_the_heightmap_mapping(cfg, primitive
     h = float(obs["heightmap"][row, col])
     env.step((primitive, k, row, col))
     name, x, y, z, yaw = env.sim.calls[-1]
-    assert name == ("grasp" if primitive == GRASP else "push")
+    assert name == ("grasp" if primitive == Primitive.GRASP else "push")
     assert tuple(int(v) for v in grid.world_to_pixel(x, y)) == (row, col)
     assert yaw == pytest.approx(yaw_of_rotation(k, cfg.learning.rotations))
     p = cfg.primitive
-    expected_z = max(h - p.grasp_depth_m, 0.0) if primitive == GRASP else h + p.push_height_m
+    expected_z = max(h - p.grasp_depth_m, 0.0) if primitive == Primitive.GRASP else h + p.push_height_m
     assert z == pytest.approx(expected_z)
 
 
@@ -146,7 +146,7 @@ def test_held_target_ends_the_episode_with_the_stability_reward(cfg):
     env = make_env(cfg, phase="alone")
     env.reset(seed=0)
     n = cfg.heightmap.pixels
-    _, reward, terminated, truncated, info = env.step((GRASP, 0, n // 2, n // 2))
+    _, reward, terminated, truncated, info = env.step((Primitive.GRASP, 0, n // 2, n // 2))
     assert terminated and not truncated and info["target_held"] and info["success"]
     assert info["drift_mm"] == pytest.approx(0.5) and info["rotation_deg"] == pytest.approx(np.degrees(0.01))
     assert reward == pytest.approx(0.5 / 1.05 + 0.5 / 1.01)
@@ -158,7 +158,7 @@ def test_held_neighbour_earns_nothing_and_is_removed(cfg):
     env.reset(seed=0)
     neighbour = 1
     row, col = env.grid.world_to_pixel(*env.sim.xy[neighbour])
-    _, reward, terminated, _, info = env.step((GRASP, 0, int(row), int(col)))
+    _, reward, terminated, _, info = env.step((Primitive.GRASP, 0, int(row), int(col)))
     assert info["held_id"] == neighbour and not info["target_held"]
     assert reward == 0.0 and not terminated
     assert neighbour not in env.sim.xy
@@ -168,7 +168,7 @@ def test_refused_primitives_cost_an_action_and_the_budget_truncates(cfg):
     env = make_env(cfg, refuse=True)
     env.reset(seed=0)
     for i in range(cfg.action_budget):
-        _, reward, terminated, truncated, info = env.step((PUSH, 0, 5, 5))
+        _, reward, terminated, truncated, info = env.step((Primitive.PUSH, 0, 5, 5))
         assert info["refused"] == "leaves the workspace" and info["actions"] == i + 1
         assert not terminated and truncated == (i == cfg.action_budget - 1)
         assert reward == 0.0
@@ -183,7 +183,7 @@ def test_push_reward_is_the_entropy_drop_on_the_recentred_box(cfg):
     away = (neighbour - target) / np.linalg.norm(neighbour - target)
     row, col = env.grid.world_to_pixel(*(neighbour - 0.01 * away))
     k = round(np.arctan2(away[1], away[0]) / (2 * np.pi) * cfg.learning.rotations) % cfg.learning.rotations
-    _, reward, _, _, info = env.step((PUSH, k, int(row), int(col)))
+    _, reward, _, _, info = env.step((Primitive.PUSH, k, int(row), int(col)))
     assert reward == pytest.approx(info["entropy_before"] - info["entropy_after"])
     assert reward > 0
 
@@ -192,14 +192,14 @@ def test_out_of_range_action_is_rejected(cfg):
     env = make_env(cfg)
     env.reset(seed=0)
     with pytest.raises(ValueError):
-        env.step((GRASP, cfg.learning.rotations, 0, 0))
+        env.step((Primitive.GRASP, cfg.learning.rotations, 0, 0))
 
 
 def test_a_target_knocked_out_of_the_cameras_reach_fails_the_episode(cfg):
     env = make_env(cfg)
     env.reset(seed=0)
     env.sim.xy[0][:] = (0.5, 0.5)  # as if the last action had flung it away
-    _, reward, terminated, truncated, info = env.step((PUSH, 0, 5, 5))
+    _, reward, terminated, truncated, info = env.step((Primitive.PUSH, 0, 5, 5))
     assert terminated and not truncated and not info["success"]
     assert "wrist camera" in info["lost"] and reward == 0.0
 
@@ -219,5 +219,5 @@ def test_a_table_leaves_every_action_feasible_and_a_grasp_reports_its_outcome(cf
     env.reset(seed=0)
     assert env.action_mask() is None
     n = cfg.heightmap.pixels
-    _, _, _, _, info = env.step((GRASP, 0, n // 2, n // 2))
+    _, _, _, _, info = env.step((Primitive.GRASP, 0, n // 2, n // 2))
     assert info["grasp_outcome"] == "held_target"

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from stablegrasp.config import load_config
-from stablegrasp.geometry.feasibility import GRASP, HALF_LENGTH_M, PUSH, fixture_clear
+from stablegrasp.geometry.feasibility import HALF_LENGTH_M, fixture_clear
 from stablegrasp.geometry.heightmap import HeightmapGrid, SurfaceBounds
+from stablegrasp.primitive import Primitive
 
 R = 16
 BOUNDS = SurfaceBounds((-0.127, 0.127), (-0.127, 0.127))
@@ -25,14 +26,14 @@ def test_closing_axis_towards_a_wall_is_ruled_out_and_along_it_is_not():
     grid = grid_at(cfg, 0.127 - 0.04, 0.0)  # the centre 40 mm from the +x wall
     mask = fixture_clear(grid, BOUNDS, R, cfg.primitive.push_length_m)
     c = cfg.heightmap.pixels // 2
-    assert not mask[GRASP, 0, c, c]  # fingers open towards the wall: 74 mm needed
-    assert mask[GRASP, R // 4, c, c]  # fingers open along the wall: 20 mm needed
-    assert not mask[PUSH, 0, c, c]  # a stroke into the wall
+    assert not mask[Primitive.GRASP, 0, c, c]  # fingers open towards the wall: 74 mm needed
+    assert mask[Primitive.GRASP, R // 4, c, c]  # fingers open along the wall: 20 mm needed
+    assert not mask[Primitive.PUSH, 0, c, c]  # a stroke into the wall
     # Far from every wall each grasp is clear.
     mask = fixture_clear(grid_at(cfg, 0.0, 0.0), BOUNDS, R, cfg.primitive.push_length_m)
     x, _ = grid_at(cfg, 0.0, 0.0).pixel_to_world(c, np.arange(cfg.heightmap.pixels))
     inner = np.abs(np.asarray(x)) < 0.127 - HALF_LENGTH_M - 0.003
-    assert mask[GRASP][:, c, inner].all()
+    assert mask[Primitive.GRASP][:, c, inner].all()
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -48,8 +49,8 @@ def test_what_the_mask_clears_the_arm_accepts(seed):
     grid = grid_at(cfg, *centre)
     mask = fixture_clear(grid, surface_bounds(cfg), R, cfg.primitive.push_length_m)
     start = sim.view_joints(centre)
-    clear = np.argwhere(mask[GRASP])
-    ruled_out = np.argwhere(~mask[GRASP])
+    clear = np.argwhere(mask[Primitive.GRASP])
+    ruled_out = np.argwhere(~mask[Primitive.GRASP])
     assert len(clear) and len(ruled_out)  # near a wall: some of each
     for k, row, col in clear[rng.choice(len(clear), 12, replace=False)]:
         x, y = (float(v) for v in grid.pixel_to_world(row, col))

@@ -8,7 +8,8 @@ from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import HeightmapGrid, yaw_of_rotation
 from stablegrasp.policy.agent import Agent, resolve_policy
 from stablegrasp.policy.network import QNetwork, RotatedQ, canvas_size
-from stablegrasp.policy.selection import GRASP, PUSH, Decision, SelectionRule, grasp_scores, select
+from stablegrasp.policy.selection import Decision, SelectionRule, grasp_scores, select
+from stablegrasp.primitive import Primitive
 
 R, N = 16, 40
 
@@ -45,7 +46,7 @@ def test_prior_prefers_the_top_of_a_stack_when_q_is_flat():
     hm[10:14, 10:14] = 0.02
     hm[12, 11] = 0.06
     d = select(None, q, hm, 0.0, rule())
-    assert (d.primitive, d.row, d.col) == (GRASP, 12, 11)
+    assert (d.primitive, d.row, d.col) == (Primitive.GRASP, 12, 11)
     d = select(None, q, hm, 0.0, rule(action_prior=False))
     assert (d.rotation, d.row, d.col) == (2, 30, 30) and d.q_value == pytest.approx(0.6)
 
@@ -54,8 +55,8 @@ def test_entropy_gate_decides_the_primitive():
     push_q, grasp_q = maps()
     grasp_q[:] += 5.0  # grasps look far better, yet the gate pushes above the threshold
     hm = np.full((N, N), 0.01, np.float32)
-    assert select(push_q, grasp_q, hm, 1.5, rule()).primitive == PUSH
-    assert select(push_q, grasp_q, hm, 0.5, rule()).primitive == GRASP
+    assert select(push_q, grasp_q, hm, 1.5, rule()).primitive == Primitive.PUSH
+    assert select(push_q, grasp_q, hm, 0.5, rule()).primitive == Primitive.GRASP
     d = select(push_q, grasp_q, hm, 1.5, rule())
     assert (d.rotation, d.row, d.col) == np.unravel_index(np.argmax(push_q), push_q.shape)
 
@@ -67,11 +68,11 @@ def test_without_gate_the_larger_maximum_chooses():
     vpg = SelectionRule.for_method("vpg", 1.0, 0.1)
     assert not vpg.entropy_gate and not vpg.action_prior
     d = select(push_q, grasp_q, hm, 0.0, vpg)
-    assert (d.primitive, d.rotation, d.row, d.col) == (PUSH, 4, 1, 2)
+    assert (d.primitive, d.rotation, d.row, d.col) == (Primitive.PUSH, 4, 1, 2)
     grasp_q[9, 3, 3] = 4.0
     hm[3, 3] = 0.01
     d = select(push_q, grasp_q, hm, 99.0, rule(entropy_gate=False))
-    assert (d.primitive, d.rotation, d.row, d.col) == (GRASP, 9, 3, 3)
+    assert (d.primitive, d.rotation, d.row, d.col) == (Primitive.GRASP, 9, 3, 3)
 
 
 def test_canonical_frame_puts_the_yaw_direction_along_plus_columns():
@@ -124,10 +125,10 @@ def test_exploration_with_the_prior_grasps_on_objects():
     hm[30:35, 40:44] = 0.02
     for _ in range(6):
         a = agent.act(hm, epsilon=1.0, grasp_only=True)
-        assert a.explored and a.decision.primitive == GRASP and hm[a.decision.row, a.decision.col] == 0.02
+        assert a.explored and a.decision.primitive == Primitive.GRASP and hm[a.decision.row, a.decision.col] == 0.02
     vpg = Agent(cfg, "vpg", seed=3)
     primitives = {vpg.act(hm, epsilon=1.0).decision.primitive for _ in range(12)}
-    assert primitives == {GRASP, PUSH}
+    assert primitives == {Primitive.GRASP, Primitive.PUSH}
 
 
 def test_weights_round_trip_and_bad_files(tmp_path):
@@ -208,7 +209,7 @@ def test_repeat_guard_skips_what_changed_nothing_until_the_state_changes():
 
     guard = RepeatGuard(load_config("suspension").reward)
     hm = np.zeros((8, 8), np.float32)
-    a, b = Decision(PUSH, 0, 1, 1, 0.0), Decision(PUSH, 3, 5, 5, 0.0)
+    a, b = Decision(Primitive.PUSH, 0, 1, 1, 0.0), Decision(Primitive.PUSH, 3, 5, 5, 0.0)
     assert guard.skip(None, hm) == []
     guard.tried(None, hm, a, refused=False)
     assert guard.skip(None, hm + 0.001) == [a]  # below the change detector: the same state

@@ -3,7 +3,8 @@ import pytest
 
 from stablegrasp.config import RewardConfig
 from stablegrasp.geometry.heightmap import heightmap_changed
-from stablegrasp.learning.rewards import Outcome, make_reward, stability_reward
+from stablegrasp.learning.rewards import make_reward, stability_reward
+from stablegrasp.primitive import Outcome
 
 CFG = RewardConfig()
 

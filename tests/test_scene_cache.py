@@ -19,7 +19,7 @@ import stablegrasp
 from stablegrasp.config import load_config
 from stablegrasp.errors import UserError
 from stablegrasp.learning.rewards import make_reward
-from stablegrasp.policy.selection import GRASP
+from stablegrasp.primitive import Primitive
 from stablegrasp.world import scene_cache, scenes
 from stablegrasp.world.env import GraspEnv
 from stablegrasp.world.objects.model import Scene
@@ -102,7 +102,7 @@ def test_a_cached_reset_is_the_fresh_reset_bit_for_bit(tmp_path, monkeypatch):
         run = {"obs": obs["heightmap"], "state": sim.settled_state(), "data": data_arrays(sim),
                "classes": dict(sim._classes), "bodies": dict(sim.index.object_bodies), "removed": set(sim._removed),
                "scene": env.scene, "side": sim.render_side(64, 48)}
-        after, reward, terminated, truncated, info = env.step((GRASP, 0, n // 2, n // 2))  # at the target
+        after, reward, terminated, truncated, info = env.step((Primitive.GRASP, 0, n // 2, n // 2))  # at the target
         info.pop("seconds", None)  # wall time
         run.update(after=after["heightmap"], step=(reward, terminated, truncated, info), qpos=sim.data.qpos.copy())
         mujoco.mj_step(sim.model, sim.data, nstep=300)

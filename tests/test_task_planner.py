@@ -5,8 +5,9 @@ import pytest
 
 from stablegrasp.config import load_config
 from stablegrasp.perception.detect import Detection
-from stablegrasp.planning.task import GraspResult, TaskPlanner
 from stablegrasp.policy.agent import Agent
+from stablegrasp.task.planner import GraspResult, TaskPlanner
+from stablegrasp.world.primitives import PrimitiveResult
 
 CFG = load_config("suspension").replace(action_budget=4, **{"entropy.threshold": 10.0})  # always grasp
 
@@ -42,10 +43,10 @@ class ScriptedCell:
         self.held = self.script.pop(0) if self.script else None
         if self.held is not None:
             self.objects.pop(self.held)
-        return GraspResult(True, None, self.held is not None)
+        return GraspResult(True, holding=self.held is not None)
 
     def push(self, x, y, z, yaw):
-        return True, None
+        return PrimitiveResult(True)
 
     def place_held(self):
         self.placed.append(self.held)
@@ -100,7 +101,7 @@ def test_an_action_that_was_refused_or_changed_nothing_is_not_repeated():
         if not refused:
             refused.append((x, y))
             return GraspResult(False, "out of reach")
-        return GraspResult(True, None, False)
+        return GraspResult(True)
 
     cell.grasp = grasp
     (report,) = planner(cell).run()
@@ -132,9 +133,10 @@ def test_an_action_that_changed_the_state_may_be_chosen_again():
 def _fixed_grasps(p, pixel):
     """Make the planner's agent grasp at one heightmap pixel every time."""
     from stablegrasp.policy.agent import Action
-    from stablegrasp.policy.selection import GRASP, Decision
+    from stablegrasp.policy.selection import Decision
+    from stablegrasp.primitive import Primitive
 
-    decision = Decision(GRASP, 0, *pixel, 0.5)
+    decision = Decision(Primitive.GRASP, 0, *pixel, 0.5)
     p.agent.act = lambda hm, **kw: Action(decision, decision, 0.0, explored=False)
 
 

@@ -34,6 +34,13 @@ def atomic_write(path: Path, write: Callable[[BinaryIO], None]) -> None:
         raise
 
 
+def atomic_torch_save(obj: Any, path: Path) -> None:
+    """torch.save through :func:`atomic_write` (temporary file, fsync, rename)."""
+    import torch  # here, not at the top: most readers and writers of files never load torch
+
+    atomic_write(Path(path), lambda f: torch.save(obj, f))
+
+
 NAME_MAX = 255  # bytes in one path component on Linux file systems
 
 

@@ -67,9 +67,9 @@ def run(args: argparse.Namespace) -> int:
 
 def bench_sim(args: argparse.Namespace) -> dict[str, Any]:
     from stablegrasp.config import config_to_dict, load_config
+    from stablegrasp.geometry.action import action_pose
     from stablegrasp.geometry.heightmap import HeightmapGrid
-    from stablegrasp.policy.action import action_pose
-    from stablegrasp.policy.selection import GRASP, PUSH
+    from stablegrasp.primitive import Primitive
     from stablegrasp.world.scenes import make_scene
     from stablegrasp.world.sim import SimCell
 
@@ -79,7 +79,7 @@ def bench_sim(args: argparse.Namespace) -> dict[str, Any]:
     times: dict[str, list[tuple[float, float]]] = {"grasp_s": [], "push_s": [], "capture_heightmap_s": []}
     drift_mm, held = [], 0
 
-    def aimed(seed: int, primitive: int) -> tuple[float, float, float, float]:
+    def aimed(seed: int, primitive: Primitive) -> tuple[float, float, float, float]:
         """Load scene `seed`; the pose of `primitive` at the target's centre pixel, yaw cycling."""
         scene = make_scene(cfg, seed)
         cell.load_scene(scene)
@@ -92,7 +92,7 @@ def bench_sim(args: argparse.Namespace) -> dict[str, Any]:
 
     for i in range(args.repeats):
         seed = args.seed + i
-        x, y, z, yaw = aimed(seed, GRASP)
+        x, y, z, yaw = aimed(seed, Primitive.GRASP)
         for _ in range(3):
             times["capture_heightmap_s"].append(_timed(lambda: cell.capture_heightmap((x, y)))[0])
         seconds, outcome = _timed(lambda: cell.grasp(x, y, z, yaw))
@@ -100,7 +100,7 @@ def bench_sim(args: argparse.Namespace) -> dict[str, Any]:
         if outcome.held_id is not None:
             held += 1
             drift_mm.append(1e3 * float(np.linalg.norm(outcome.drift_xy_m)))
-        x, y, _, yaw = aimed(seed, PUSH)
+        x, y, _, yaw = aimed(seed, Primitive.PUSH)
         back = cfg.primitive.push_length_m / 2
         start = (x - back * np.cos(yaw), y - back * np.sin(yaw))
         z = cell.surface_z + cfg.primitive.push_height_m

@@ -29,9 +29,9 @@ DEVELOPMENT_SEEDS = range(1000, 1100)
 def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
     from stablegrasp.config import config_to_dict, load_config
     from stablegrasp.perception.tracking import match
+    from stablegrasp.task.sim_workcell import SideView
     from stablegrasp.world.scenes import make_scene
     from stablegrasp.world.sim import SimCell
-    from stablegrasp.world.workcell import SideView
 
     scenes = args.scenes
     if scenes < 1:

@@ -43,12 +43,12 @@ def run(args: argparse.Namespace) -> int:
     from stablegrasp.config import config_to_dict, load_config
     from stablegrasp.evaluation.media import EpisodeRecorder, decision_maps, decision_panel, save_png
     from stablegrasp.evaluation.metrics import EpisodeRecord, summarise
-    from stablegrasp.planning.task import TaskPlanner
     from stablegrasp.policy.agent import Agent, resolve_policy
     from stablegrasp.storage import write_json
+    from stablegrasp.task.planner import TaskPlanner
+    from stablegrasp.task.sim_workcell import SimWorkcell
     from stablegrasp.world.scenes import make_scene
     from stablegrasp.world.sim import SimCell
-    from stablegrasp.world.workcell import SimWorkcell
 
     if args.targets < 1:
         raise UserError(f"--targets must be >= 1, not {args.targets}")

@@ -193,9 +193,9 @@ def run_demo(args: argparse.Namespace) -> int:
     from stablegrasp.hardware.handeye import load_hand_eye
     from stablegrasp.hardware.real_cell import open_cell
     from stablegrasp.evaluation.media import decision_maps, decision_panel, save_png
-    from stablegrasp.policy.action import action_pose
+    from stablegrasp.geometry.action import action_pose
     from stablegrasp.policy.agent import Agent, resolve_policy
-    from stablegrasp.policy.selection import GRASP, PRIMITIVE_NAMES
+    from stablegrasp.primitive import Primitive
     from stablegrasp.world import primitives
 
     cfg = load_cell_config(args.config)
@@ -229,19 +229,19 @@ def run_demo(args: argparse.Namespace) -> int:
             d = action.decision
             x, y, z, yaw = action_pose(d.primitive, d.rotation, d.row, d.col, hm, grid, agent.rotations,
                                        cfg.surface_z_m, objects.primitive)
-            name = PRIMITIVE_NAMES[d.primitive]
+            name = Primitive(d.primitive).name.lower()
             # the demo's decision image: heightmap | Q map, chosen pixel and gripper axis, entropy vs threshold
             save_png(args.out / f"decision_{step:02d}.png", decision_panel(
                 hm, decision_maps(agent, hm, action), action, agent.rule.threshold, agent.rotations))
             print(f"step {step}: entropy {action.entropy:.3f} (threshold {agent.rule.threshold:.3f}) -> {name} at "
                   f"({x:.3f}, {y:.3f}, {z:.3f}) m, yaw {np.degrees(yaw):.0f} deg, Q {d.q_value:.3f}")
-            if d.primitive == GRASP:
+            if d.primitive == Primitive.GRASP:
                 result = primitives.grasp(arm, x, y, z, yaw, p)
             else:
                 result = primitives.push(arm, x, y, z, yaw, p)
             if result.refused:
                 print(f"step {step}: {name} refused before moving: {result.refused}")
-            held = d.primitive == GRASP and result.object_detected and arm.state().object_detected
+            held = d.primitive == Primitive.GRASP and result.object_detected and arm.state().object_detected
             steps.append({"step": step, "primitive": name, "entropy": action.entropy, "pose": [x, y, z, yaw],
                           "refused": result.refused, "held": held})
             if held:

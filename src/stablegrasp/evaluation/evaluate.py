@@ -28,11 +28,11 @@ from stablegrasp import __version__
 from stablegrasp.config import ObjectSetConfig, config_to_dict
 from stablegrasp.errors import UserError
 from stablegrasp.evaluation.metrics import EpisodeRecord, summarise
-from stablegrasp.learning.rewards import RewardFn, make_reward
+from stablegrasp.learning.rewards import make_reward
 from stablegrasp.learning.trainer import TRAIN_SEED_BASE
 from stablegrasp.policy.agent import Agent
 from stablegrasp.policy.repeat import RepeatGuard
-from stablegrasp.policy.selection import GRASP
+from stablegrasp.primitive import Primitive, RewardFn
 from stablegrasp.world.env import GraspEnv, named_depth_noise, refusal_kind
 from stablegrasp.world.objects.model import Scene
 
@@ -96,7 +96,7 @@ def run_episode(env: GraspEnv, agent: Agent, *, seed: int, scene: Scene | None =
         guard.tried(None, heightmap, action.decision, refused=not info["executed"])
         done = terminated or truncated
         record.actions += 1
-        if action.decision.primitive == GRASP:
+        if action.decision.primitive == Primitive.GRASP:
             record.grasps += 1
             outcome = info["grasp_outcome"]
             record.grasp_outcomes[outcome] = record.grasp_outcomes.get(outcome, 0) + 1

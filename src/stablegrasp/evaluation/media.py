@@ -13,7 +13,8 @@ import cv2
 import numpy as np
 
 from stablegrasp.policy.agent import Action, Agent
-from stablegrasp.policy.selection import GRASP, PRIMITIVE_NAMES, grasp_scores
+from stablegrasp.policy.selection import grasp_scores
+from stablegrasp.primitive import Primitive
 from stablegrasp.storage import atomic_write
 
 PANEL_PX = 240
@@ -23,8 +24,8 @@ def decision_maps(agent: Agent, heightmap: np.ndarray, action: Action) -> np.nda
     """The map the choice was the argmax of, at the chosen rotation: Q·AP + s for grasps (with the
     prior), Q for pushes; (N, N)."""
     d = action.decision
-    push_q, grasp_q = agent.q_maps(heightmap, push=d.primitive != GRASP)
-    maps = grasp_scores(grasp_q, heightmap, agent.rule) if d.primitive == GRASP else push_q
+    push_q, grasp_q = agent.q_maps(heightmap, push=d.primitive != Primitive.GRASP)
+    maps = grasp_scores(grasp_q, heightmap, agent.rule) if d.primitive == Primitive.GRASP else push_q
     return maps[d.rotation]
 
 
@@ -57,7 +58,7 @@ def decision_panel(heightmap: np.ndarray, q_map: np.ndarray, action: Action, thr
     out = []
     for panel in panels:
         panel = cv2.resize(panel, (PANEL_PX, PANEL_PX), interpolation=cv2.INTER_NEAREST)
-        if d.primitive == GRASP:
+        if d.primitive == Primitive.GRASP:
             a, b = centre - axis, centre + axis
         else:
             a, b = centre, centre + 2.5 * axis
@@ -66,7 +67,7 @@ def decision_panel(heightmap: np.ndarray, q_map: np.ndarray, action: Action, thr
         out.append(panel)
     image = np.concatenate(out, axis=1)
     gate = ">" if action.entropy > threshold else "<="
-    text = f"{PRIMITIVE_NAMES[d.primitive]}  H={action.entropy:.2f} {gate} {threshold:.2f}  k={d.rotation}"
+    text = f"{Primitive(d.primitive).name.lower()}  H={action.entropy:.2f} {gate} {threshold:.2f}  k={d.rotation}"
     cv2.putText(image, text, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
     return image
 

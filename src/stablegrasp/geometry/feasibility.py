@@ -1,5 +1,5 @@
 """Which actions the work surface's fixtures leave room for, and the camera saw: a mask over
-(primitive, rotation, row, col).
+(primitive, rotation, row, col), its first axis indexed by :class:`stablegrasp.primitive.Primitive`.
 
 A bin's walls refuse every grasp or push whose gripper would reach into them (the arm checks this
 before it moves, ``world.arm.SimArm.check_linear``). The heightmap leaves the walls out (they are
@@ -24,10 +24,10 @@ from __future__ import annotations
 import numpy as np
 
 from stablegrasp.geometry.heightmap import HeightmapGrid, SurfaceBounds, yaw_of_rotation
+from stablegrasp.primitive import Primitive
 
 HALF_LENGTH_M = 0.074  # along the closing axis, open fingers
 HALF_WIDTH_M = 0.020  # across it
-GRASP, PUSH = 0, 1  # the primitive axis of the mask (the policy's primitive indices)
 
 
 def fixture_clear(grid: HeightmapGrid, bounds: SurfaceBounds | None, rotations: int,
@@ -43,7 +43,8 @@ def fixture_clear(grid: HeightmapGrid, bounds: SurfaceBounds | None, rotations: 
     along = np.stack([np.cos(yaws), np.sin(yaws)], -1)  # (R, 2)
     across = np.stack([-np.sin(yaws), np.cos(yaws)], -1)
     mask = np.ones((2, rotations, n, n), bool)
-    for primitive, reach in ((GRASP, (-HALF_LENGTH_M, HALF_LENGTH_M)), (PUSH, (-HALF_LENGTH_M, HALF_LENGTH_M + push_length_m))):
+    for primitive, reach in ((Primitive.GRASP, (-HALF_LENGTH_M, HALF_LENGTH_M)),
+                             (Primitive.PUSH, (-HALF_LENGTH_M, HALF_LENGTH_M + push_length_m))):
         for a in reach:
             for b in (-HALF_WIDTH_M, HALF_WIDTH_M):
                 offset = a * along + b * across  # (R, 2)

@@ -17,7 +17,7 @@ from typing import Any
 import torch
 
 from stablegrasp.errors import UserError
-from stablegrasp.storage import atomic_write
+from stablegrasp.storage import atomic_torch_save
 
 # 2: networks of three input channels and a state with unknown cells (0.4.0)
 CHECKPOINT_FORMAT = "stablegrasp-checkpoint-2"
@@ -25,11 +25,6 @@ CHECKPOINT_FORMAT = "stablegrasp-checkpoint-2"
 # (which measures the policy and changes nothing it learns) may be started, spaced or stopped anew;
 # each point records its own episode count.
 RESUMABLE_CHANGES = ("steps", "eval_every", "eval_episodes", "until_converged")
-
-
-def atomic_torch_save(obj: Any, path: Path) -> None:
-    """torch.save through :func:`stablegrasp.storage.atomic_write` (temporary file, fsync, rename)."""
-    atomic_write(Path(path), lambda f: torch.save(obj, f))
 
 
 def save_checkpoint(path: Path, state: dict[str, Any], settings: dict[str, Any]) -> None:

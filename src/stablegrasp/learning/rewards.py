@@ -1,4 +1,5 @@
-"""Reward functions, pluggable into :class:`stablegrasp.world.env.GraspEnv` (README, "The method as implemented").
+"""Reward functions, pluggable into :class:`stablegrasp.world.env.GraspEnv` (README, "The method as implemented"):
+each a :data:`~stablegrasp.primitive.RewardFn` of the :class:`~stablegrasp.primitive.Outcome` the env reports.
 
 Ours:
   push   R = H(before) - H(after)                                         (eq. 2)
@@ -15,31 +16,11 @@ A grasp that holds a non-target object earns 0 in both.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Callable
-
 import numpy as np
 
 from stablegrasp.config import RewardConfig
 from stablegrasp.geometry.heightmap import heightmap_changed
-
-
-@dataclass(frozen=True)
-class Outcome:
-    """What a reward function may look at after one primitive (ground truth included)."""
-
-    primitive: str  # "grasp" | "push"
-    executed: bool  # False when the cell refused the primitive
-    target_held: bool
-    drift_xy_m: np.ndarray | None  # (2,) target's in-hand Δx, Δy (gripper frame) when held
-    rotation_rad: float | None  # target's in-hand rotation Δq when held
-    heightmap_before: np.ndarray  # (N, N) metres, centred on the target before the action
-    heightmap_after: np.ndarray  # (N, N) metres, centred on the target after the action
-    entropy_before: float  # nats
-    entropy_after: float
-
-
-RewardFn = Callable[[Outcome], float]
+from stablegrasp.primitive import Outcome, RewardFn
 
 
 def stability_reward(drift_xy_m: np.ndarray, rotation_rad: float, cfg: RewardConfig) -> float:

@@ -25,8 +25,9 @@ import numpy as np
 
 from stablegrasp.config import ObjectSetConfig
 from stablegrasp.geometry.heightmap import heightmap_changed
-from stablegrasp.learning.rewards import RewardFn, make_reward
+from stablegrasp.learning.rewards import make_reward
 from stablegrasp.policy.agent import Action, Agent
+from stablegrasp.primitive import RewardFn
 from stablegrasp.world.env import GraspEnv, named_depth_noise
 
 TRAIN_SEED_BASE = 1_000_000

@@ -76,7 +76,7 @@ from stablegrasp.learning.curves import intervals_agree, plot_greedy_curve, plot
 from stablegrasp.learning.replay import ReplayBuffer
 from stablegrasp.learning.rollout import SEEDS_PER_RUN, TRAIN_SEED_BASE, Rollout, Transition, training_scene_seed
 from stablegrasp.policy.agent import Agent
-from stablegrasp.policy.selection import GRASP, PRIMITIVE_NAMES, PUSH
+from stablegrasp.primitive import Primitive
 from stablegrasp.storage import remove_stale_temporaries, write_json, write_text
 from stablegrasp.world.env import GraspEnv
 
@@ -294,7 +294,7 @@ class Trainer:
         self.replay.add(t.heightmap, d.primitive, d.rotation, d.row, d.col, t.label, abs(predicted - t.label))
 
         started = time.perf_counter()
-        primitives = (GRASP,) if self.phase == 1 else (GRASP, PUSH)
+        primitives = (Primitive.GRASP,) if self.phase == 1 else (Primitive.GRASP, Primitive.PUSH)
         for _ in range(lc.replay_ratio):
             samples = [s for s in (self.replay.sample(self.rng, primitives) for _ in range(lc.replay_batch)) if s]
             if samples:
@@ -304,7 +304,7 @@ class Trainer:
         times.replay = time.perf_counter() - started
         self.times.append(times)
 
-        if d.primitive == GRASP:
+        if d.primitive == Primitive.GRASP:
             self.grasps.append((self.step, bool(t.info["target_held"])))
         log.write(json.dumps(self._log_line(t, predicted, times)) + "\n")
         self.next_episodes[t.rollout] = t.episode + len(self.next_episodes)
@@ -324,11 +324,11 @@ class Trainer:
         r = nets.rotations
         loss = torch.zeros((), device=self.device)
         predicted = torch.zeros(len(samples))
-        for primitive, net in ((PUSH, nets.push), (GRASP, nets.grasp)):
+        for primitive, net in ((Primitive.PUSH, nets.push), (Primitive.GRASP, nets.grasp)):
             chosen = [i for i, s in enumerate(samples) if s[1] == primitive]
             if not chosen:
                 continue
-            copies = 1 if primitive == PUSH else 2
+            copies = 1 if primitive == Primitive.PUSH else 2
             heightmaps = torch.as_tensor(np.stack([samples[i][0] for i in chosen]), dtype=torch.float32,
                                          device=self.device).repeat_interleave(copies, dim=0)
             ks = torch.tensor([(samples[i][2] + c * (r // 2)) % r for i in chosen for c in range(copies)])
@@ -375,7 +375,7 @@ class Trainer:
             "phase": t.phase,
             "episode": t.episode,
             "rollout": t.rollout,
-            "primitive": PRIMITIVE_NAMES[d.primitive],
+            "primitive": Primitive(d.primitive).name.lower(),
             "pixel": [d.row, d.col],
             "rotation": d.rotation,
             "explored": t.action.explored,

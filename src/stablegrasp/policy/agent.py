@@ -33,8 +33,6 @@ from stablegrasp.errors import UserError
 from stablegrasp.geometry.entropy import heightmap_entropy
 from stablegrasp.policy.network import QNetworks
 from stablegrasp.policy.selection import (
-    GRASP,
-    PUSH,
     Decision,
     SelectionRule,
     best_pixel,
@@ -43,6 +41,8 @@ from stablegrasp.policy.selection import (
     occupied_cells,
     select,
 )
+from stablegrasp.primitive import Primitive
+from stablegrasp.storage import atomic_torch_save
 
 # 2: the state knows its unknown cells (a third input channel, 0.4.0); files of format 1 hold
 # networks of two input channels that no longer match the state.
@@ -122,27 +122,28 @@ class Agent:
         entropy = heightmap_entropy(heightmap, self.cfg.entropy)
         # With the gate the primitive is known before any Q map, greedy or exploring: only its network runs.
         gated = gated_primitive(entropy, self.rule) if self.rule.entropy_gate and not grasp_only else None
-        push_q, grasp_q = self.q_maps(heightmap, push=not grasp_only and gated != GRASP, grasp=gated != PUSH)
+        push_q, grasp_q = self.q_maps(heightmap, push=not grasp_only and gated != Primitive.GRASP,
+                                      grasp=gated != Primitive.PUSH)
         greedy = select(push_q, grasp_q, heightmap, entropy, self.rule, excluded, feasible)
         if epsilon <= 0 or self.rng.random() >= epsilon:
             return Action(greedy, greedy, entropy, explored=False)
         if push_q is None:
-            primitive = GRASP
+            primitive = Primitive.GRASP
         elif self.rule.entropy_gate:
             primitive = choose_primitive(push_q, grasp_q, entropy, self.rule)
         else:
-            primitive = int(self.rng.integers(2))
+            primitive = Primitive(int(self.rng.integers(2)))
         if self.method == "vpg":
             decision = best_pixel(primitive, push_q, grasp_q, heightmap, self.rule, excluded, feasible)
             return Action(decision, greedy, entropy, explored=True)
         k, row, col = self._random_action(primitive, heightmap, feasible)
-        q = (push_q if primitive == PUSH else grasp_q)[k, row, col]
+        q = (push_q if primitive == Primitive.PUSH else grasp_q)[k, row, col]
         return Action(Decision(primitive, k, row, col, float(q)), greedy, entropy, explored=True)
 
-    def _random_action(self, primitive: int, heightmap: np.ndarray, feasible: np.ndarray | None) -> tuple[int, int, int]:
+    def _random_action(self, primitive: Primitive, heightmap: np.ndarray, feasible: np.ndarray | None) -> tuple[int, int, int]:
         """A uniformly random (k, row, col) of the primitive: feasible, and occupied for a grasp with the prior."""
         allowed = np.ones((self.rotations, *heightmap.shape), bool) if feasible is None else feasible[primitive]
-        if primitive == GRASP and self.rule.action_prior:
+        if primitive == Primitive.GRASP and self.rule.action_prior:
             allowed = allowed & occupied_cells(heightmap)[None]
         candidates = np.argwhere(allowed)
         if not len(candidates):  # nothing occupied, or a mask that allows nothing: anywhere
@@ -171,8 +172,6 @@ class Agent:
 
     def save(self, path: Path) -> None:
         """Write the weights file atomically (a reader never sees half a file)."""
-        from stablegrasp.learning.checkpoint import atomic_torch_save
-
         state = {k: v.cpu() for k, v in self.nets.state_dict().items()}  # readable without the learner's GPU
         atomic_torch_save({**self.metadata(), "state_dict": state}, Path(path))
 

@@ -43,9 +43,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-GRASP, PUSH = 0, 1
+from stablegrasp.primitive import Primitive
+
 OCCUPIED_M = 0.002  # metres: AP's "s > 0" (see the module docstring)
-PRIMITIVE_NAMES = ("grasp", "push")
 EXCLUDE_RADIUS_PX = 1  # an excluded action also rules out its 8 neighbouring pixels
 
 
@@ -72,7 +72,7 @@ class SelectionRule:
 
 @dataclass(frozen=True)
 class Decision:
-    primitive: int  # GRASP or PUSH
+    primitive: Primitive
     rotation: int
     row: int
     col: int
@@ -97,7 +97,7 @@ def grasp_scores(grasp_q: np.ndarray, heightmap: np.ndarray, rule: SelectionRule
     return np.maximum(grasp_q, 0.0) * occupied + height[None]
 
 
-def restrict(scores: np.ndarray, primitive: int, feasible: np.ndarray | None) -> np.ndarray:
+def restrict(scores: np.ndarray, primitive: Primitive, feasible: np.ndarray | None) -> np.ndarray:
     """``scores`` (R, N, N) with the actions the mask rules out at -inf (unchanged if it rules out all)."""
     if feasible is None or not feasible[primitive].any():
         return scores
@@ -109,26 +109,26 @@ def _argmax(scores: np.ndarray) -> tuple[int, int, int]:
     return int(k), int(row), int(col)
 
 
-def gated_primitive(entropy: float, rule: SelectionRule) -> int:
+def gated_primitive(entropy: float, rule: SelectionRule) -> Primitive:
     """The entropy gate (eq. 1): push when H > threshold, else grasp."""
-    return PUSH if entropy > rule.threshold else GRASP
+    return Primitive.PUSH if entropy > rule.threshold else Primitive.GRASP
 
 
 def choose_primitive(
     push_q: np.ndarray | None, grasp_q: np.ndarray | None, entropy: float, rule: SelectionRule,
     feasible: np.ndarray | None = None,
-) -> int:
+) -> Primitive:
     """Gate or, without it, the primitive with the larger (feasible) Q maximum; with the gate the
     other primitive's Q map may be None (it is not looked at)."""
     if push_q is None:
-        return GRASP
+        return Primitive.GRASP
     if rule.entropy_gate:
         return gated_primitive(entropy, rule)
-    push_max = float(restrict(push_q, PUSH, feasible).max())
-    return PUSH if push_max > float(restrict(grasp_q, GRASP, feasible).max()) else GRASP
+    push_max = float(restrict(push_q, Primitive.PUSH, feasible).max())
+    return Primitive.PUSH if push_max > float(restrict(grasp_q, Primitive.GRASP, feasible).max()) else Primitive.GRASP
 
 
-def _without(scores: np.ndarray, primitive: int, excluded: Sequence[Decision]) -> np.ndarray:
+def _without(scores: np.ndarray, primitive: Primitive, excluded: Sequence[Decision]) -> np.ndarray:
     """``scores`` with the excluded actions' places of ``primitive`` (and their neighbours) at -inf, at
     every rotation."""
     mine = [d for d in excluded if d.primitive == primitive]
@@ -142,16 +142,17 @@ def _without(scores: np.ndarray, primitive: int, excluded: Sequence[Decision]) -
     return scores
 
 
-def best_pixel(primitive: int, push_q: np.ndarray | None, grasp_q: np.ndarray | None, heightmap: np.ndarray,
+def best_pixel(primitive: Primitive, push_q: np.ndarray | None, grasp_q: np.ndarray | None, heightmap: np.ndarray,
                rule: SelectionRule, excluded: Sequence[Decision] = (), feasible: np.ndarray | None = None) -> Decision:
     """The greedy rotation and pixel of a given primitive, leaving out ``excluded`` and infeasible actions."""
-    if primitive == PUSH:
+    if primitive == Primitive.PUSH:
         if push_q is None:
             raise ValueError("a push needs push Q maps")
-        k, row, col = _argmax(_without(restrict(push_q, PUSH, feasible), PUSH, excluded))
-        return Decision(PUSH, k, row, col, float(push_q[k, row, col]))
-    k, row, col = _argmax(_without(restrict(grasp_scores(grasp_q, heightmap, rule), GRASP, feasible), GRASP, excluded))
-    return Decision(GRASP, k, row, col, float(grasp_q[k, row, col]))
+        k, row, col = _argmax(_without(restrict(push_q, Primitive.PUSH, feasible), Primitive.PUSH, excluded))
+        return Decision(Primitive.PUSH, k, row, col, float(push_q[k, row, col]))
+    scores = restrict(grasp_scores(grasp_q, heightmap, rule), Primitive.GRASP, feasible)
+    k, row, col = _argmax(_without(scores, Primitive.GRASP, excluded))
+    return Decision(Primitive.GRASP, k, row, col, float(grasp_q[k, row, col]))
 
 
 def select(

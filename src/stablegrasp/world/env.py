@@ -3,10 +3,10 @@
 Observation: ``{"heightmap": (N, N) float32}``, metres above the work surface, centred on the
 target's current (x, y) (:mod:`stablegrasp.geometry.heightmap`); N = ``cfg.heightmap.pixels``.
 
-Action: ``(primitive, k, row, col)`` with primitive 0 = grasp, 1 = push, k the rotation index of
-``cfg.learning.rotations`` and (row, col) a heightmap cell of the grid the observation was made on.
-It becomes a world pose through :func:`stablegrasp.policy.action.action_pose`, the mapping the real
-cell uses too.
+Action: ``(primitive, k, row, col)`` with primitive 0 = grasp, 1 = push (:class:`stablegrasp.primitive.Primitive`),
+k the rotation index of ``cfg.learning.rotations`` and (row, col) a heightmap cell of the grid the
+observation was made on. It becomes a world pose through :func:`stablegrasp.geometry.action.action_pose`,
+the mapping the real cell uses too.
 
 After the primitive the cell re-captures around the target's new position; the reward function
 (pluggable, :mod:`stablegrasp.learning.rewards`) sees both heightmaps and the ground truth. An object
@@ -32,12 +32,11 @@ import numpy as np
 
 from stablegrasp.config import ObjectSetConfig
 from stablegrasp.errors import UserError
+from stablegrasp.geometry.action import action_pose
 from stablegrasp.geometry.entropy import heightmap_entropy
 from stablegrasp.geometry.feasibility import action_mask
 from stablegrasp.geometry.heightmap import HeightmapGrid, heightmap_from_depth
-from stablegrasp.learning.rewards import Outcome, RewardFn
-from stablegrasp.policy.action import action_pose
-from stablegrasp.policy.selection import GRASP
+from stablegrasp.primitive import Outcome, Primitive, RewardFn
 from stablegrasp.world.objects.model import Scene
 
 PHASES = ("alone", "clutter")
@@ -187,7 +186,7 @@ class GraspEnv(gym.Env):
                            self.cfg.primitive.push_length_m)
 
     def pose_of(self, primitive: int, k: int, row: int, col: int) -> tuple[float, float, float, float]:
-        """World pose (x, y, z, yaw) of an action on the current observation (:mod:`stablegrasp.policy.action`)."""
+        """World pose (x, y, z, yaw) of an action on the current observation (:mod:`stablegrasp.geometry.action`)."""
         return action_pose(primitive, k, row, col, self._heightmap, self._grid, self.cfg.learning.rotations,
                            self.sim.surface_z, self.cfg.primitive)
 
@@ -200,7 +199,7 @@ class GraspEnv(gym.Env):
         before = self._heightmap
         entropy_before = heightmap_entropy(before, self.cfg.entropy)
         held_id, drift, rotation = None, None, None
-        if primitive == GRASP:
+        if primitive == Primitive.GRASP:
             outcome = self.sim.grasp(x, y, z, yaw)
             if outcome.executed and outcome.held_id is not None:
                 held_id = int(outcome.held_id)
@@ -225,7 +224,7 @@ class GraspEnv(gym.Env):
             lost = str(exc)
         seconds = {"primitive": captured - started, "capture": time.perf_counter() - captured}
         entropy_after = heightmap_entropy(self._heightmap, self.cfg.entropy)
-        name = "grasp" if primitive == GRASP else "push"
+        name = Primitive(primitive).name.lower()
         reward = float(
             self.reward_fn(
                 Outcome(name, bool(outcome.executed), target_held, drift, rotation, before, self._heightmap, entropy_before, entropy_after)
@@ -251,6 +250,6 @@ class GraspEnv(gym.Env):
             "lost": lost,  # why the target can no longer be observed, or None
             "seconds": seconds,  # wall time of the primitive and of the re-capture
             "grasp_outcome": grasp_outcome(bool(outcome.executed), held_id, self.target_id,
-                                           getattr(outcome, "detected", None)) if primitive == GRASP else None,
+                                           getattr(outcome, "object_detected", None)) if primitive == Primitive.GRASP else None,
         }
         return self._obs(), reward, terminated, truncated, info

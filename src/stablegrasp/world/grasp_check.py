@@ -235,7 +235,7 @@ def run_clutter_check(cfg: ObjectSetConfig, scenes: int) -> dict[str, dict[str, 
                     if o.id != target:
                         cell.remove_object(o.id)
             outcome = cell.grasp(*oracle_grasp_pose(cell, cfg, target, scene.objects[target].model))
-            kind = grasp_outcome(outcome.executed, outcome.held_id, target, outcome.detected)
+            kind = grasp_outcome(outcome.executed, outcome.held_id, target, outcome.object_detected)
             tally[kind] = tally.get(kind, 0) + 1
     return counts
 

@@ -45,6 +45,10 @@ class PlanningArm(ArmWithGripper, Protocol):
 
 @dataclass(frozen=True)
 class PrimitiveResult:
+    """What a primitive came to: executed, or refused before anything moved. The one result type of
+    a primitive: the simulator's grasp (``world.sim.GraspOutcome``) and the task planner's workcell
+    grasp (``task.planner.GraspResult``) extend it with what they know besides."""
+
     executed: bool
     refused: str | None = None  # the reason, when the primitive was refused before moving
     object_detected: bool = False  # grasp: the fingers stopped on something

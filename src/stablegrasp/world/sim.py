@@ -38,20 +38,13 @@ def _settled_state(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class GraspOutcome:
-    executed: bool
-    refused: str | None = None
+class GraspOutcome(primitives.PrimitiveResult):
+    """A grasp's result with the ground truth of what it lifted and held."""
+
     held_id: int | None = None  # the object between the fingers at the end of the hold
     drift_xy_m: np.ndarray = field(default_factory=lambda: np.zeros(2))  # Δx, Δy of the held object, TCP frame
     rotation_rad: float = 0.0  # Δq: rotation angle of the held object in the TCP frame
     lifted_ids: tuple[int, ...] = ()  # every object that rose with the gripper
-    detected: bool = False  # the fingers stopped on something when they closed
-
-
-@dataclass(frozen=True)
-class PushOutcome:
-    executed: bool
-    refused: str | None = None
 
 
 class SimCell:
@@ -232,13 +225,14 @@ class SimCell:
             rotation = float(np.arccos(np.clip((np.trace(turn) - 1.0) / 2.0, -1.0, 1.0)))
             self.remove_object(held)
         self._return_home()
-        return GraspOutcome(True, None, held, drift, rotation, lifted, result.object_detected)
+        return GraspOutcome(True, object_detected=result.object_detected, held_id=held, drift_xy_m=drift,
+                            rotation_rad=rotation, lifted_ids=lifted)
 
-    def push(self, x: float, y: float, z: float, yaw: float) -> PushOutcome:
+    def push(self, x: float, y: float, z: float, yaw: float) -> primitives.PrimitiveResult:
         result = primitives.push(self.arm, x, y, z, yaw, self.cfg.primitive)
         if result.executed:
             self._return_home()
-        return PushOutcome(result.executed, result.refused)
+        return result
 
     def _held_object(self, lifted: tuple[int, ...]) -> int | None:
         """The lifted object touching most finger pads (pads of both fingers first)."""

@@ -9,7 +9,7 @@ it never reads ground truth. Per target, within the set's action budget:
 2. the agent decides push or grasp (entropy gate) and where (Q maps, action prior), never repeating
    an action that was refused or changed nothing in this same state
    (:class:`~stablegrasp.policy.repeat.RepeatGuard`);
-3. execute the primitive at the pose :func:`~stablegrasp.policy.action.action_pose` gives;
+3. execute the primitive at the pose :func:`~stablegrasp.geometry.action.action_pose` gives;
 4. look again: after a grasp that holds something, the held object is placed in the drop zone and
    the target counts as grasped when the grasp was on the target's region of the heightmap and the
    target is gone from the work surface; otherwise the target's new centre comes from the side
@@ -32,14 +32,16 @@ import cv2
 import numpy as np
 
 from stablegrasp.config import ObjectSetConfig
+from stablegrasp.geometry.action import action_pose
 from stablegrasp.geometry.feasibility import action_mask
 from stablegrasp.geometry.heightmap import HeightmapGrid, SurfaceBounds
 from stablegrasp.perception.detect import Detection
 from stablegrasp.perception.tracking import Tracker
-from stablegrasp.policy.action import action_pose
 from stablegrasp.policy.agent import Action, Agent
 from stablegrasp.policy.repeat import RepeatGuard
-from stablegrasp.policy.selection import GRASP, PRIMITIVE_NAMES, Decision, occupied_cells
+from stablegrasp.policy.selection import Decision, occupied_cells
+from stablegrasp.primitive import Primitive
+from stablegrasp.world.primitives import PrimitiveResult
 
 MAX_RELOOKS = 2
 RECENTRE_M = 0.01
@@ -48,9 +50,9 @@ CENTRE_WINDOW_M = 0.02  # half-side of the window around the target centre that 
 
 
 @dataclass(frozen=True)
-class GraspResult:
-    executed: bool
-    refused: str | None = None
+class GraspResult(PrimitiveResult):
+    """A workcell's grasp, as a real cell can report it too (no ground truth)."""
+
     holding: bool = False  # the gripper reports an object between its fingers after the lift
 
 
@@ -71,8 +73,7 @@ class Workcell(Protocol):
 
     def grasp(self, x: float, y: float, z: float, yaw: float) -> GraspResult: ...
 
-    def push(self, x: float, y: float, z: float, yaw: float) -> tuple[bool, str | None]:
-        """(executed, refused reason)."""
+    def push(self, x: float, y: float, z: float, yaw: float) -> PrimitiveResult: ...
 
     def place_held(self) -> None:
         """Put the object in the gripper into the drop zone."""
@@ -243,19 +244,20 @@ class TaskPlanner:
         d = action.decision
         pose = action_pose(d.primitive, d.rotation, d.row, d.col, heightmap, grid, self.agent.rotations,
                            self.cell.surface_z, self.cfg.primitive)
-        name = PRIMITIVE_NAMES[d.primitive]
+        name = Primitive(d.primitive).name.lower()
         self.log(f"  step {self.steps}: entropy {action.entropy:.3f} vs threshold {self.agent.rule.threshold:.3f} -> "
                  f"{name} at ({pose[0]:+.3f}, {pose[1]:+.3f}, {pose[2]:.3f}) m, yaw {np.degrees(pose[3]):.0f} deg")
         if self.on_decision:
             self.on_decision(self.steps, heightmap, grid, action, pose)
         holding = False
-        if d.primitive == GRASP:
+        if d.primitive == Primitive.GRASP:
             result = self.cell.grasp(*pose)
-            executed, refused, holding = result.executed, result.refused, result.holding
+            holding = result.holding
             report.grasps += 1
         else:
-            executed, refused = self.cell.push(*pose)
+            result = self.cell.push(*pose)
             report.pushes += 1
+        executed, refused = result.executed, result.refused
         if refused:
             self.log(f"  refused: {refused}")
         record = StepRecord(self.steps, name, d.rotation, (d.row, d.col), pose, action.entropy,

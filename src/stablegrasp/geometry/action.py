@@ -21,7 +21,7 @@ import numpy as np
 
 from stablegrasp.config import PrimitiveConfig
 from stablegrasp.geometry.heightmap import HeightmapGrid, height_at, yaw_of_rotation
-from stablegrasp.policy.selection import GRASP
+from stablegrasp.primitive import Primitive
 
 
 def action_pose(
@@ -39,7 +39,7 @@ def action_pose(
     x, y = grid.pixel_to_world(row, col)
     yaw = float(yaw_of_rotation(k, rotations))
     height = height_at(heightmap, row, col)
-    if primitive == GRASP:
+    if primitive == Primitive.GRASP:
         z = surface_z + max(height - cfg.grasp_depth_m, 0.0)
     else:
         z = surface_z + height + cfg.push_height_m

@@ -1,4 +1,4 @@
-"""The simulated cell behind the task planner's :class:`~stablegrasp.planning.task.Workcell`.
+"""The simulated cell behind the task planner's :class:`~stablegrasp.task.planner.Workcell`.
 
 Side camera + OpenCV perception for `look`, OMPL-planned and Ruckig-timed moves of the wrist camera,
 `SimCell`'s primitives. Nothing here hands ground truth to the planner: `holding` is what a real
@@ -22,11 +22,12 @@ from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import SurfaceBounds
 from stablegrasp.perception.detect import Detection, perceive, side_image_size
 from stablegrasp.planning.motion import plan_joint_path
-from stablegrasp.planning.task import GraspResult
 from stablegrasp.planning.validity import CollisionChecker
+from stablegrasp.task.planner import GraspResult
 from stablegrasp.world.cell import side_intrinsics
 from stablegrasp.world.objects.blocks import VPG_COLOURS
 from stablegrasp.world.objects.model import Scene
+from stablegrasp.world.primitives import PrimitiveResult
 from stablegrasp.world.scenes import ORIENTATION, object_models
 from stablegrasp.world.sim import SimCell
 
@@ -133,11 +134,10 @@ class SimWorkcell:
         outcome = self._recorded(lambda: self.sim.grasp(x, y, z, yaw))
         if outcome.held_id is not None:
             self.held_truth.append(int(outcome.held_id))
-        return GraspResult(outcome.executed, outcome.refused, outcome.held_id is not None)
+        return GraspResult(outcome.executed, outcome.refused, outcome.object_detected, holding=outcome.held_id is not None)
 
-    def push(self, x: float, y: float, z: float, yaw: float) -> tuple[bool, str | None]:
-        outcome = self._recorded(lambda: self.sim.push(x, y, z, yaw))
-        return outcome.executed, outcome.refused
+    def push(self, x: float, y: float, z: float, yaw: float) -> PrimitiveResult:
+        return self._recorded(lambda: self.sim.push(x, y, z, yaw))
 
     def place_held(self) -> None:
         """Nothing left to do: the simulated grasp already put the held object into the drop zone."""
