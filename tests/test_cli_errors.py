@@ -10,7 +10,7 @@ from stablegrasp.cli.main import main
     [
         (["demo", "--objects", "spoons"], "unknown object set 'spoons'"),
         (["demo", "--policy", "no/such/run"], "no weights file"),
-        (["demo", "--targets", "0"], "--targets must be >= 1"),
+        (["demo", "--targets", "0"], "--targets must be 1..100"),
         (["evaluate", "--objects", "suspension", "--policy", "no/such/run"], "no weights file"),
         (["evaluate", "--objects", "suspension", "--policy", "x", "--episodes", "0"], "--episodes must be > 0"),
         (["evaluate", "--objects", "suspension", "--policy", "pretrained", "--entropy-threshold", "nan"],
@@ -28,7 +28,7 @@ from stablegrasp.cli.main import main
          "--ray-address must be HOST:PORT"),
         (["benchmark", "--out", "x", "--workers", "-3"], "--workers must be between 0 and 1024, not -3"),
         (["benchmark", "--out", "x", "--workers", "0", "--ray-address", "auto"], "--ray-address needs --workers >= 1"),
-        (["train", "--objects", "suspension", "--method", "ours", "--steps", "0", "--out", "x"], "--steps must be > 0"),
+        (["train", "--objects", "suspension", "--method", "ours", "--steps", "0", "--out", "x"], "--steps must be 1..100000000"),
         (["train", "--objects", "suspension", "--method", "ours", "--workers", "-1", "--out", "x"],
          "--workers must be between 0 and 1024, not -1"),
         (["train", "--objects", "suspension", "--method", "ours", "--workers", "1", "--ray-address", "127.0.0.1:9",

@@ -49,14 +49,20 @@ def run(args: argparse.Namespace) -> int:
 
     from stablegrasp.config import load_config
     from stablegrasp.evaluation.benchmark import VARIANTS, run_benchmark
-    from stablegrasp.cli.train import check_greedy_curve
+    from stablegrasp.cli.checks import check_budget, check_greedy_curve
+    from stablegrasp.evaluation.evaluate import evaluation_seeds
     from stablegrasp.cluster import check_workers, ray_session
 
     unknown = [v for v in args.variants if v not in VARIANTS]
     if unknown:
         raise UserError(f"unknown variant {unknown[0]!r}; choose from {', '.join(VARIANTS)}")
-    if args.steps <= 0 or args.episodes <= 0:
-        raise UserError("--steps and --episodes must be > 0")
+    check_budget(args.steps, args.seed)
+    if args.episodes <= 0:
+        raise UserError(f"--episodes must be > 0, not {args.episodes}")
+    try:
+        evaluation_seeds(0, args.episodes)
+    except ValueError as exc:
+        raise UserError(f"--episodes {args.episodes}: {exc}") from None
     check_greedy_curve(args.eval_every, args.eval_episodes, args.until_converged)
     from stablegrasp.storage import check_output
 

@@ -32,6 +32,7 @@ from stablegrasp.errors import UserError
 from stablegrasp.storage import check_output, write_json
 
 CALIBRATION_SEED_BASE = 900_000
+MAX_SCENES = 100_000  # seeds up to 999,999: below the training seeds
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -95,8 +96,8 @@ def _text_histogram(alone: np.ndarray, clutter: np.ndarray, bins: int = 12) -> l
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.scenes < 2:
-        raise UserError(f"--scenes must be >= 2, not {args.scenes}")
+    if not 2 <= args.scenes <= MAX_SCENES:
+        raise UserError(f"--scenes must be 2..{MAX_SCENES}, not {args.scenes}")
     check_output(args.out, "--out")
     check_output(args.json, "--json")
     cfg = load_config(args.objects, args.set)

@@ -19,7 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
+from stablegrasp.cli.checks import check_seed
 from stablegrasp.errors import UserError
+
+MAX_TARGETS = 100  # more than any scene holds
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -50,10 +53,9 @@ def run(args: argparse.Namespace) -> int:
     from stablegrasp.world.scenes import make_scene
     from stablegrasp.world.sim import SimCell
 
-    if args.targets < 1:
-        raise UserError(f"--targets must be >= 1, not {args.targets}")
-    if args.seed < 0:
-        raise UserError(f"--seed must be >= 0, not {args.seed}")
+    if not 1 <= args.targets <= MAX_TARGETS:
+        raise UserError(f"--targets must be 1..{MAX_TARGETS}, not {args.targets}")
+    check_seed(args.seed)
     from stablegrasp.storage import check_output
 
     check_output(args.out, "--out", folder=True)

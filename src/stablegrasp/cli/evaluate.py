@@ -64,6 +64,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.episodes <= 0:
         raise UserError(f"--episodes must be > 0, not {args.episodes}")
+    if not args.cases and (args.mesh_dir or args.goals):
+        raise UserError("--mesh-dir and --goals go with --cases")
     check_output(args.json, "--json")
     check_workers(args.workers, args.ray_address)
     cfg = load_config(args.objects, args.set)

@@ -18,6 +18,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from stablegrasp import __version__
+from stablegrasp.cli.checks import check_seed
 from stablegrasp.config import config_to_dict, load_config
 from stablegrasp.errors import UserError
 from stablegrasp.storage import write_json
@@ -51,6 +52,9 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--save {args.save}: give a .png file name")
     check_output(args.save, "--save")
     check_output(args.json, "--json")
+    check_seed(args.seed)
+    if args.mesh_dir is not None and cfg.name != "blocks":
+        raise UserError(f"--mesh-dir holds VPG block meshes: use --objects blocks, not {args.objects}")
     if args.case is not None:
         if cfg.name != "blocks":
             raise UserError(f"--case holds VPG blocks: use --objects blocks, not {args.objects}")

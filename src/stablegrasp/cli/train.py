@@ -57,12 +57,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
+    from stablegrasp.cli.checks import check_budget, check_greedy_curve
     from stablegrasp.learning.trainer import Trainer, TrainSettings
 
-    if args.steps <= 0:
-        raise UserError(f"--steps must be > 0, not {args.steps}")
-    if args.seed < 0:
-        raise UserError(f"--seed must be >= 0, not {args.seed}")
+    check_budget(args.steps, args.seed)
     if args.method == "vpg" and (args.no_entropy_gate or args.no_action_prior or args.no_stability_reward):
         raise UserError("the --no-* ablation switches apply to --method ours (VPG has neither gate, prior nor stability reward)")
     if args.method == "ours" and args.two_phase:
@@ -122,16 +120,6 @@ def run(args: argparse.Namespace) -> int:
         f"rolling target success {fmt(target)}, grasp success {fmt(grasp)} (last 200)"
     )
     return 0
-
-
-def check_greedy_curve(eval_every: int, episodes: int, until_converged: bool) -> None:
-    """UserError for a greedy curve that makes no sense (shared by train and benchmark)."""
-    if eval_every < 0:
-        raise UserError(f"--eval-every must be >= 0 actions, not {eval_every}")
-    if not 1 <= episodes <= 10_000:
-        raise UserError(f"--eval-episodes must be 1..10000, not {episodes}")
-    if until_converged and eval_every == 0:
-        raise UserError("--until-converged needs a greedy curve: give --eval-every N")
 
 
 def resolve_device(name: str) -> str:

@@ -138,10 +138,10 @@ def greedy_curve_evaluator(cfg: ObjectSetConfig, episodes: int, depth_noise: str
 
 
 def evaluation_seeds(first: int, episodes: int) -> list[int]:
-    seeds = list(range(first, first + episodes))
-    if seeds and seeds[-1] >= TRAIN_SEED_BASE:
-        raise ValueError(f"evaluation seeds must stay below {TRAIN_SEED_BASE}, where training seeds start")
-    return seeds
+    """Seeds first..first+episodes-1, which must lie in 0..TRAIN_SEED_BASE-1 (ValueError if not)."""
+    if first < 0 or first + episodes > TRAIN_SEED_BASE:
+        raise ValueError(f"evaluation seeds must lie in 0..{TRAIN_SEED_BASE - 1}, below the training seeds")
+    return list(range(first, first + episodes))
 
 
 Job = tuple[int, Scene | None]  # (seed, scene); scene None: built from the seed

@@ -56,7 +56,10 @@ def block_model(path: Path, frames: dict[str, np.ndarray]) -> ObjectModel:
     try:
         mesh = trimesh.load(path, force="mesh", process=False)
     except Exception as exc:  # trimesh raises many types for unreadable files
-        raise UserError(f"cannot read mesh {path}: {exc}") from None
+        raise UserError(f"cannot read mesh {path}: {type(exc).__name__}") from None
+    vertices = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))))
+    if len(vertices) < 4 or not len(getattr(mesh, "faces", ())) or not np.isfinite(vertices).all():
+        raise UserError(f"{path}: not a solid mesh (needs 4 or more finite vertices and faces)")
     centre = mesh.bounds.mean(axis=0)
     transform = np.eye(4)
     transform[:3, :3] = frames[path.stem]
@@ -64,7 +67,12 @@ def block_model(path: Path, frames: dict[str, np.ndarray]) -> ObjectModel:
     mesh.apply_transform(transform)
     mesh.merge_vertices()  # .obj files repeat vertices per face group; coacd wants them shared
 
-    convex = mesh.convex_hull
+    try:
+        convex = mesh.convex_hull
+    except Exception:  # qhull: the vertices span no volume
+        raise UserError(f"{path}: not a solid mesh (its vertices span no volume)") from None
+    if convex.volume <= 0:
+        raise UserError(f"{path}: not a solid mesh (its vertices span no volume)")
     if abs(convex.volume - abs(mesh.volume)) <= CONVEX_TOLERANCE * convex.volume:
         parts = [convex]
     else:

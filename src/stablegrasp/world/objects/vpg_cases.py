@@ -47,8 +47,12 @@ def read_case(path: Path) -> list[CaseObject]:
     path = Path(path)
     if not path.is_file():
         raise UserError(f"case file not found: {path}")
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError:
+        raise UserError(f"{path}: not a text file (a VPG case file is lines of MESH R G B X Y Z RX RY RZ)") from None
     objects = []
-    for index, text in enumerate(path.read_text().splitlines()):
+    for index, text in enumerate(lines):
         fields = text.split()
         where = f"{path}: line {index + 1}"
         if len(fields) != 10:
@@ -77,8 +81,12 @@ def read_goals(path: Path) -> dict[str, int]:
     path = Path(path)
     if not path.is_file():
         raise UserError(f"goals file not found: {path}")
+    expected = f"{path}: expected {{\"goals\": {{\"CASE.txt\": LINE, ...}}}} with LINE a line number from 0"
     try:
-        goals = json.loads(path.read_text())["goals"]
-        return {str(name): int(line) for name, line in goals.items()}
-    except (ValueError, KeyError, TypeError, AttributeError):
-        raise UserError(f"{path}: expected {{\"goals\": {{\"CASE.txt\": LINE, ...}}}}") from None
+        goals = json.loads(path.read_text(encoding="utf-8"))["goals"]
+        lines = {str(name): line for name, line in goals.items()}
+    except (ValueError, KeyError, TypeError, AttributeError):  # UnicodeDecodeError is a ValueError
+        raise UserError(expected) from None
+    if not all(type(line) is int and line >= 0 for line in lines.values()):
+        raise UserError(expected)
+    return lines
