@@ -60,7 +60,7 @@ def test_tiny_training_run_writes_its_run_directory(cfg, tmp_path):
     assert [line["step"] for line in lines] == list(range(1, 13))
     assert {"phase", "primitive", "pixel", "rotation", "entropy", "reward", "target_held", "drift_mm"} <= set(lines[0])
     assert lines[0]["phase"] == 1 and lines[0]["primitive"] == "grasp"
-    assert t.phase == 2 and t.phase2_start_step >= 6  # phase 1 capped at 6 actions
+    assert t.progress.phase == 2 and t.progress.phase2_start_step >= 6  # phase 1 capped at 6 actions
     for name in ("checkpoint.pt", "weights.pt", "learning_curves.png"):
         assert (tmp_path / name).stat().st_size > 0
     assert len(t.replay) == 12
@@ -71,7 +71,7 @@ def test_resume_restores_everything(cfg, tmp_path):
     a.run(progress=False)
     b = trainer(cfg, tmp_path, steps=9)
     b.restore()
-    assert b.step == a.step == 5 and b.episode == a.episode and b.phase == a.phase
+    assert b.progress == a.progress and b.progress.step == 5  # the run's books, restored whole
     for pa, pb in zip(a.agent.nets.parameters(), b.agent.nets.parameters()):
         assert torch.equal(pa, pb)
     assert np.array_equal(a.replay.heightmaps[:5], b.replay.heightmaps[:5]) and len(b.replay) == 5
@@ -209,13 +209,13 @@ def test_greedy_curve_points_and_stop_at_convergence(cfg, tmp_path):
     t = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r), greedy_eval=greedy_eval)
     t.run(progress=False)
     # Points at 3, 6, 9: three that agree end the run at step 9, not at the cap of 40.
-    assert [p["step"] for p in t.curve] == [3, 6, 9] and t.step == 9
+    assert [p["step"] for p in t.progress.curve] == [3, 6, 9] and t.progress.step == 9
     saved = json.loads((tmp_path / "greedy_curve.json").read_text())
     assert saved["converged"] and [p["step"] for p in saved["points"]] == [3, 6, 9]
     assert (tmp_path / "greedy_curve.png").stat().st_size > 0
     resumed = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r), greedy_eval=greedy_eval)
     resumed.restore()
-    assert resumed.curve == t.curve and resumed.converged()
+    assert resumed.progress.curve == t.progress.curve and resumed.converged()
     with pytest.raises(ValueError, match="greedy_eval"):
         Trainer(cfg, TrainSettings(eval_every=3), tmp_path)
 
@@ -224,7 +224,7 @@ def test_greedy_curve_without_convergence_ends_with_the_final_policy(cfg, tmp_pa
     settings = TrainSettings(method="vpg", steps=7, seed=2, eval_every=3)
     t = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r), greedy_eval=lambda agent: _point(0.5))
     t.run(progress=False)
-    assert [p["step"] for p in t.curve] == [3, 6, 7]
+    assert [p["step"] for p in t.progress.curve] == [3, 6, 7]
 
 
 def test_train_command_refuses_a_greedy_curve_that_makes_no_sense(tmp_path, capsys):
@@ -261,7 +261,7 @@ def test_ctrl_c_saves_a_checkpoint_that_resumes(cfg, tmp_path, monkeypatch):
 
     def interrupted(transition, log):
         consume(transition, log)
-        if t.step == 3:
+        if t.progress.step == 3:
             raise KeyboardInterrupt
 
     monkeypatch.setattr(t, "_consume", interrupted)
@@ -269,7 +269,7 @@ def test_ctrl_c_saves_a_checkpoint_that_resumes(cfg, tmp_path, monkeypatch):
         t.run(progress=False)
     b = trainer(cfg, tmp_path, steps=20)
     b.restore()
-    assert b.step == 3 and len(b.replay) == 3
+    assert b.progress.step == 3 and len(b.replay) == 3
 
 
 def test_a_rerun_without_resume_never_appends_to_an_earlier_runs_log(cfg, tmp_path, capsys):
@@ -284,11 +284,11 @@ def test_a_rerun_without_resume_never_appends_to_an_earlier_runs_log(cfg, tmp_pa
 def test_vpg_two_phase_starts_with_grasps_on_the_target_alone(cfg, tmp_path):
     settings = TrainSettings(method="vpg", steps=8, seed=2, two_phase=True)
     t = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r))
-    assert t.phase == 1 and TrainSettings(method="vpg").phase1 is False and TrainSettings().phase1 is True
+    assert t.progress.phase == 1 and TrainSettings(method="vpg").phase1 is False and TrainSettings().phase1 is True
     t.run(progress=False)
     lines = _log(tmp_path)
     assert lines[0]["phase"] == 1 and all(x["primitive"] == "grasp" for x in lines if x["phase"] == 1)
-    assert t.phase == 2  # phase 1 capped at 6 actions, as for ours
+    assert t.progress.phase == 2  # phase 1 capped at 6 actions, as for ours
     assert "(two phases)" in t._title()
 
 

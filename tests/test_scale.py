@@ -68,7 +68,7 @@ def test_replay_ratio_sets_the_updates_per_action(cfg, tmp_path):
 def test_the_learner_trains_on_cuda(cfg, tmp_path):
     t = Trainer(cfg, TrainSettings(steps=6), tmp_path, make_env=lambda c, r: make_env(c, r), device="cuda")
     t.run(progress=False)
-    assert next(t.agent.nets.parameters()).is_cuda and t.step == 6
+    assert next(t.agent.nets.parameters()).is_cuda and t.progress.step == 6
     weights = torch.load(tmp_path / "weights.pt", weights_only=True)
     assert all(not v.is_cuda for v in weights["state_dict"].values())
 
@@ -79,7 +79,7 @@ def test_a_resumed_run_knows_each_rollouts_next_episode(cfg, tmp_path):
     lines = [json.loads(line) for line in (tmp_path / "actions.jsonl").read_text().splitlines()]
     b = Trainer(cfg, TrainSettings(steps=12, seed=4), tmp_path, make_env=lambda c, r: make_env(c, r))
     b.restore()
-    assert b.next_episodes == [lines[-1]["episode"] + 1]
+    assert b.progress.next_episodes == [lines[-1]["episode"] + 1]
     b.run(progress=False)
     lines = [json.loads(line) for line in (tmp_path / "actions.jsonl").read_text().splitlines()]
     assert [line["step"] for line in lines] == list(range(1, 13))

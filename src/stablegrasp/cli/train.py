@@ -105,18 +105,18 @@ def run(args: argparse.Namespace) -> int:
     trainer = Trainer(cfg, settings, out, device=device, ray_address=args.ray_address, greedy_eval=greedy_eval)
     if args.resume:
         trainer.restore()
-        if trainer.step >= settings.steps:
-            raise UserError(f"{out}: the run already has {trainer.step} actions; pass a larger --steps to continue")
+        if trainer.progress.step >= settings.steps:
+            raise UserError(f"{out}: the run already has {trainer.progress.step} actions; pass a larger --steps to continue")
     try:
         trainer.run(progress=not args.quiet)
     except KeyboardInterrupt:
-        print(f"stablegrasp train: interrupted after {trainer.step} actions; checkpoint saved, --resume goes on",
+        print(f"stablegrasp train: interrupted after {trainer.progress.step} actions; checkpoint saved, --resume goes on",
               file=sys.stderr)
         return 130
     target, grasp = trainer.rolling_success()
     fmt = lambda v: "n/a" if v is None else f"{v:.3f}"  # noqa: E731
     print(
-        f"{out}: {trainer.step} actions, {trainer.episode} episodes, phase {trainer.phase}; "
+        f"{out}: {trainer.progress.step} actions, {trainer.progress.episode} episodes, phase {trainer.progress.phase}; "
         f"rolling target success {fmt(target)}, grasp success {fmt(grasp)} (last 200)"
     )
     return 0

@@ -97,7 +97,7 @@ def train_variant(cfg: ObjectSetConfig, variant: Variant, steps: int, seed: int,
         trainer.restore()
     else:  # killed before its first checkpoint: start afresh, not after the dead run's log lines
         (run_dir / "actions.jsonl").unlink(missing_ok=True)
-    if trainer.step >= steps or trainer.converged():
+    if trainer.progress.step >= steps or trainer.converged():
         return False
     trainer.run(progress=progress)
     return True

@@ -77,19 +77,19 @@ def _bench_one(cfg, workers: int, steps: int, seed: int) -> dict[str, Any]:
     actor_cpu = sum(b["cpu_s"] for b in batches)
     median = lambda values: statistics.median(values) if values else None  # noqa: E731
     entry: dict[str, Any] = {
-        "actions": trainer.step,
+        "actions": trainer.progress.step,
         "actions_per_wall_s": (len(arrived) - 1) / steady_s if steady_s > 0 else None,
-        "actions_per_cpu_s": trainer.step / (learner_cpu + actor_cpu),
+        "actions_per_cpu_s": trainer.progress.step / (learner_cpu + actor_cpu),
         "total_wall_s": total_wall,
         "learner_cpu_s": learner_cpu,
         "actors_cpu_s": actor_cpu,
-        "sim_s": median([t.sim for t in trainer.times]),
-        "primitive_s": median([t.sim - t.capture for t in trainer.times]),
-        "capture_s": median([t.capture for t in trainer.times]),
-        "forward_s": median([t.forward for t in trainer.times]),
-        "learn_s": median([t.backward + t.replay for t in trainer.times]),
+        "sim_s": median([t.sim for t in trainer.progress.times]),
+        "primitive_s": median([t.sim - t.capture for t in trainer.progress.times]),
+        "capture_s": median([t.capture for t in trainer.progress.times]),
+        "forward_s": median([t.forward for t in trainer.progress.times]),
+        "learn_s": median([t.backward + t.replay for t in trainer.progress.times]),
         "reset_s": median(trainer.reset_seconds),
-        "episodes": trainer.episode,
+        "episodes": trainer.progress.episode,
     }
     if workers:
         transport = trainer.source.transport_s

@@ -60,7 +60,7 @@ import json
 import random
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Protocol
 
@@ -80,7 +80,7 @@ from stablegrasp.primitive import Primitive
 from stablegrasp.storage import remove_stale_temporaries, write_json, write_text
 from stablegrasp.world.env import GraspEnv
 
-__all__ = ["SEEDS_PER_RUN", "TRAIN_SEED_BASE", "StepTimes", "TrainSettings", "Trainer", "epsilon_at",
+__all__ = ["SEEDS_PER_RUN", "TRAIN_SEED_BASE", "Progress", "StepTimes", "TrainSettings", "Trainer", "epsilon_at",
            "resolved_settings", "training_scene_seed"]
 
 
@@ -139,6 +139,37 @@ class StepTimes:
     forward: float = 0.0  # both networks, all rotations, on the next heightmap
     backward: float = 0.0  # loss and optimiser step on the executed action
     replay: float = 0.0  # drawing and training on replayed samples
+
+
+@dataclass
+class Progress:
+    """What a run has done so far: saved with every checkpoint and restored whole."""
+
+    phase: int
+    phase2_start_step: int | None  # the step phase 2 began at; None while in phase 1
+    next_episodes: list[int]  # each rollout's next episode index
+    step: int = 0  # actions consumed
+    phase_start_step: int = 0
+    episode: int = 0  # episodes ended
+    episodes: list[tuple[int, bool]] = field(default_factory=list)  # (step at its end, target held)
+    grasps: list[tuple[int, bool]] = field(default_factory=list)  # (step, target held)
+    curve: list[dict] = field(default_factory=list)  # greedy-curve points
+    times: list[StepTimes] = field(default_factory=list)
+
+    def state_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_state_dict(cls, state: dict[str, Any]) -> "Progress":
+        """From a checkpoint's state (its keys are these fields; older checkpoints have no curve)."""
+        return cls(
+            phase=int(state["phase"]), phase2_start_step=state["phase2_start_step"],
+            next_episodes=[int(e) for e in state["next_episodes"]], step=int(state["step"]),
+            phase_start_step=int(state["phase_start_step"]), episode=int(state["episode"]),
+            episodes=[(int(s), bool(h)) for s, h in state["episodes"]],
+            grasps=[(int(s), bool(h)) for s, h in state["grasps"]],
+            curve=list(state.get("curve", [])), times=[StepTimes(**t) for t in state["times"]],
+        )
 
 
 class ActionSource(Protocol):
@@ -204,19 +235,11 @@ class Trainer:
         )
         self.replay = ReplayBuffer(cfg.learning.replay_capacity, cfg.heightmap.pixels)
         self._make_env = make_env
-        # Progress, all saved in checkpoints.
-        self.step = 0
-        self.phase = start_phase or (1 if settings.phase1 else 2)
-        self.phase_start_step = 0
-        self.phase2_start_step: int | None = None if self.phase == 1 else 0
-        self.episode = 0  # episodes ended
-        self.next_episodes = list(range(max(settings.workers, 1)))  # each rollout's next episode index
-        self.episodes: list[tuple[int, bool]] = []  # (step at its end, target held)
-        self.grasps: list[tuple[int, bool]] = []  # (step, target held)
-        self.times: list[StepTimes] = []
+        phase = start_phase or (1 if settings.phase1 else 2)
+        self.progress = Progress(phase=phase, phase2_start_step=None if phase == 1 else 0,
+                                 next_episodes=list(range(max(settings.workers, 1))))
         self.reset_seconds: list[float] = []  # building each episode's scene (not part of a step)
         self.arrivals: list[float] = []  # perf_counter when each action of this process reached the learner
-        self.curve: list[dict] = []  # greedy-curve points
         self.last_checkpoint_step = 0
         self.source: ActionSource | None = None
 
@@ -227,21 +250,21 @@ class Trainer:
         first, so that ``--resume`` goes on from the last action."""
         remove_stale_temporaries(self.out)
         write_json(self.out / "settings.json", self.resolved)
-        if self.step == 0:  # a checkpoint from the start: a run killed at any moment resumes
+        if self.progress.step == 0:  # a checkpoint from the start: a run killed at any moment resumes
             self.save()
-        bar = _progress_bar(self.settings.steps, self.step, progress)
+        bar = _progress_bar(self.settings.steps, self.progress.step, progress)
         log = (self.out / "actions.jsonl").open("a")
         try:
             self.source = self._open_source()
-            while self.step < self.settings.steps and not self.converged():
-                epsilon = epsilon_at(self.step - self.phase_start_step, self.cfg)
-                for transition in self.source.collect(epsilon, self.phase):
-                    if self.step >= self.settings.steps or self.converged():
+            while self.progress.step < self.settings.steps and not self.converged():
+                epsilon = epsilon_at(self.progress.step - self.progress.phase_start_step, self.cfg)
+                for transition in self.source.collect(epsilon, self.progress.phase):
+                    if self.progress.step >= self.settings.steps or self.converged():
                         break  # actors may send more than the run needs; what is left over is dropped
                     self._consume(transition, log)
                     bar.update(1)
-                    bar.set_postfix_str(self._postfix(self.times[-1]))
-                    if self.settings.eval_every > 0 and self.step % self.settings.eval_every == 0:
+                    bar.set_postfix_str(self._postfix(self.progress.times[-1]))
+                    if self.settings.eval_every > 0 and self.progress.step % self.settings.eval_every == 0:
                         self._greedy_point()
         except KeyboardInterrupt:
             log.flush()
@@ -252,36 +275,36 @@ class Trainer:
             bar.close()
             if self.source is not None:
                 self.source.close()
-        if self.settings.eval_every > 0 and (not self.curve or self.curve[-1]["step"] != self.step):
+        if self.settings.eval_every > 0 and (not self.progress.curve or self.progress.curve[-1]["step"] != self.progress.step):
             self._greedy_point()
         self.save()
-        plot_learning_curves(self.episodes, self.grasps, self.out / "learning_curves.png",
-                             title=self._title(), phase2_start=self.phase2_start_step)
+        plot_learning_curves(self.progress.episodes, self.progress.grasps, self.out / "learning_curves.png",
+                             title=self._title(), phase2_start=self.progress.phase2_start_step)
 
     def converged(self) -> bool:
         """Whether the run asked to stop at convergence and its greedy curve has converged."""
-        return self.settings.until_converged and intervals_agree(self.curve)
+        return self.settings.until_converged and intervals_agree(self.progress.curve)
 
     def _greedy_point(self) -> None:
         """Evaluate the greedy policy as it stands; keep and draw the point."""
-        self.curve.append({"step": self.step, **self.greedy_eval(self.agent)})
-        write_json(self.out / "greedy_curve.json", {"points": self.curve, "converged": intervals_agree(self.curve),
+        self.progress.curve.append({"step": self.progress.step, **self.greedy_eval(self.agent)})
+        write_json(self.out / "greedy_curve.json", {"points": self.progress.curve, "converged": intervals_agree(self.progress.curve),
                                                     "eval_every": self.settings.eval_every})
-        plot_greedy_curve(self.curve, self.out / "greedy_curve.png", title=self._title(),
-                          phase2_start=self.phase2_start_step)
+        plot_greedy_curve(self.progress.curve, self.out / "greedy_curve.png", title=self._title(),
+                          phase2_start=self.progress.phase2_start_step)
 
     def _open_source(self) -> ActionSource:
         if self.settings.workers == 0:
-            return _InProcess(Rollout(self.cfg, self.settings, next_episode=self.next_episodes[0],
+            return _InProcess(Rollout(self.cfg, self.settings, next_episode=self.progress.next_episodes[0],
                                       agent=self.agent, make_env=self._make_env))
         from stablegrasp.learning.actors import ActorPool
 
-        return ActorPool(self.cfg, self.settings, self.next_episodes, self.agent.nets, address=self.ray_address)
+        return ActorPool(self.cfg, self.settings, self.progress.next_episodes, self.agent.nets, address=self.ray_address)
 
     def _consume(self, t: Transition, log) -> None:
         """Learn from one transition, log it, and keep the run's books (episodes, phase, checkpoints)."""
         lc = self.cfg.learning
-        self.step += 1
+        self.progress.step += 1
         self.arrivals.append(time.perf_counter())
         times = StepTimes(sim=t.seconds.get("sim", 0.0), capture=t.seconds.get("capture", 0.0),
                           forward=t.seconds.get("forward", 0.0))
@@ -294,7 +317,7 @@ class Trainer:
         self.replay.add(t.heightmap, d.primitive, d.rotation, d.row, d.col, t.label, abs(predicted - t.label))
 
         started = time.perf_counter()
-        primitives = (Primitive.GRASP,) if self.phase == 1 else (Primitive.GRASP, Primitive.PUSH)
+        primitives = (Primitive.GRASP,) if self.progress.phase == 1 else (Primitive.GRASP, Primitive.PUSH)
         for _ in range(lc.replay_ratio):
             samples = [s for s in (self.replay.sample(self.rng, primitives) for _ in range(lc.replay_batch)) if s]
             if samples:
@@ -302,17 +325,17 @@ class Trainer:
                 for sample, value in zip(samples, q):
                     self.replay.update_surprise(sample.index, abs(float(value) - sample.label))
         times.replay = time.perf_counter() - started
-        self.times.append(times)
+        self.progress.times.append(times)
 
         if d.primitive == Primitive.GRASP:
-            self.grasps.append((self.step, bool(t.info["target_held"])))
+            self.progress.grasps.append((self.progress.step, bool(t.info["target_held"])))
         log.write(json.dumps(self._log_line(t, predicted, times)) + "\n")
-        self.next_episodes[t.rollout] = t.episode + len(self.next_episodes)
+        self.progress.next_episodes[t.rollout] = t.episode + len(self.progress.next_episodes)
         if t.ended:
-            self.episodes.append((self.step, bool(t.info["target_held"])))
-            self.episode += 1
+            self.progress.episodes.append((self.progress.step, bool(t.info["target_held"])))
+            self.progress.episode += 1
             self._maybe_end_phase1()
-            if self.step - self.last_checkpoint_step >= lc.checkpoint_every:
+            if self.progress.step - self.last_checkpoint_step >= lc.checkpoint_every:
                 log.flush()
                 self.save()
 
@@ -345,33 +368,33 @@ class Trainer:
 
     def _maybe_end_phase1(self) -> None:
         lc = self.cfg.learning
-        if self.phase != 1:
+        if self.progress.phase != 1:
             return
-        recent = [held for _, held in self.grasps[-lc.phase1_window:]]
+        recent = [held for _, held in self.progress.grasps[-lc.phase1_window:]]
         converged = len(recent) >= lc.phase1_window and np.mean(recent) >= lc.phase1_success
-        if converged or self.step >= lc.phase1_max_steps:
-            self.phase, self.phase_start_step = 2, self.step
-            self.phase2_start_step = self.step
+        if converged or self.progress.step >= lc.phase1_max_steps:
+            self.progress.phase, self.progress.phase_start_step = 2, self.progress.step
+            self.progress.phase2_start_step = self.progress.step
 
     # -- reporting -----------------------------------------------------------------------------------
 
     def rolling_success(self, window: int = 200) -> tuple[float | None, float | None]:
         """(target success over the last ``window`` episodes, grasp success over the last ``window`` grasps)."""
-        eps = [held for _, held in self.episodes[-window:]]
-        grs = [held for _, held in self.grasps[-window:]]
+        eps = [held for _, held in self.progress.episodes[-window:]]
+        grs = [held for _, held in self.progress.grasps[-window:]]
         return (float(np.mean(eps)) if eps else None), (float(np.mean(grs)) if grs else None)
 
     def _postfix(self, times: StepTimes) -> str:
         target, grasp = self.rolling_success(self.cfg.learning.phase1_window)
-        eps = epsilon_at(self.step - self.phase_start_step, self.cfg)
+        eps = epsilon_at(self.progress.step - self.progress.phase_start_step, self.cfg)
         fmt = lambda v: "-" if v is None else f"{v:.2f}"  # noqa: E731
         total = times.sim + times.forward + times.backward + times.replay
-        return f"phase {self.phase} ε {eps:.2f} target {fmt(target)} grasp {fmt(grasp)} {total:.2f}s/step"
+        return f"phase {self.progress.phase} ε {eps:.2f} target {fmt(target)} grasp {fmt(grasp)} {total:.2f}s/step"
 
     def _log_line(self, t: Transition, predicted: float, times: StepTimes) -> dict:
         d, info = t.action.decision, t.info
         return {
-            "step": self.step,
+            "step": self.progress.step,
             "phase": t.phase,
             "episode": t.episode,
             "rollout": t.rollout,
@@ -406,16 +429,7 @@ class Trainer:
             "nets": {k: v.cpu() for k, v in self.agent.nets.state_dict().items()},
             "optimiser": self.optimiser.state_dict(),
             "replay": self.replay.state_dict(),
-            "step": self.step,
-            "phase": self.phase,
-            "phase_start_step": self.phase_start_step,
-            "phase2_start_step": self.phase2_start_step,
-            "episode": self.episode,
-            "next_episodes": list(self.next_episodes),
-            "episodes": self.episodes,
-            "grasps": self.grasps,
-            "curve": self.curve,
-            "times": [asdict(t) for t in self.times],
+            **self.progress.state_dict(),
             "rng": {
                 "replay": self.rng.bit_generator.state,
                 "agent": self.agent.rng.bit_generator.state,
@@ -425,7 +439,7 @@ class Trainer:
         }
         save_checkpoint(self.out / "checkpoint.pt", state, self.resolved)
         self.agent.save(self.out / "weights.pt")
-        self.last_checkpoint_step = self.step
+        self.last_checkpoint_step = self.progress.step
 
     def restore(self) -> None:
         """Continue from RUN_DIR/checkpoint.pt; the action log is cut back to the checkpoint's step."""
@@ -436,21 +450,14 @@ class Trainer:
         self.agent.nets.load_state_dict(state["nets"])
         self.optimiser.load_state_dict(state["optimiser"])
         self.replay.load_state_dict(state["replay"])
-        self.step, self.phase = int(state["step"]), int(state["phase"])
-        self.phase_start_step, self.phase2_start_step = int(state["phase_start_step"]), state["phase2_start_step"]
-        self.episode = int(state["episode"])
-        self.next_episodes = [int(e) for e in state["next_episodes"]]
-        self.episodes = [(int(s), bool(h)) for s, h in state["episodes"]]
-        self.grasps = [(int(s), bool(h)) for s, h in state["grasps"]]
-        self.curve = list(state.get("curve", []))  # none in checkpoints from before the greedy curve
-        self.times = [StepTimes(**t) for t in state["times"]]
+        self.progress = Progress.from_state_dict(state)
         self.rng.bit_generator.state = state["rng"]["replay"]
         self.agent.rng.bit_generator.state = state["rng"]["agent"]
         torch.set_rng_state(state["rng"]["torch"])
         py = state["rng"]["python"]
         random.setstate((py[-2], tuple(py[:-2]), py[-1]))
-        self.last_checkpoint_step = self.step
-        _truncate_log(self.out / "actions.jsonl", self.step)
+        self.last_checkpoint_step = self.progress.step
+        _truncate_log(self.out / "actions.jsonl", self.progress.step)
         # A kill between the checkpoint and the weights file leaves weights older than the checkpoint.
         self.agent.save(self.out / "weights.pt")
 
