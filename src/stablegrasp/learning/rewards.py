@@ -61,4 +61,4 @@ def make_reward(method: str, cfg: RewardConfig, *, stability: bool = True) -> Re
         return ours_reward(cfg, stability=stability)
     if method == "vpg":
         return vpg_reward(cfg)
-    raise ValueError(f"unknown method {method!r}")
+    raise ValueError(f"unknown method {method!r}; choose ours or vpg")
