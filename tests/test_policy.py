@@ -61,6 +61,18 @@ def test_entropy_gate_decides_the_primitive():
     assert (d.rotation, d.row, d.col) == np.unravel_index(np.argmax(push_q), push_q.shape)
 
 
+def test_the_gate_pushes_when_the_mask_leaves_nothing_to_grasp():
+    push_q, grasp_q = maps()
+    hm = np.zeros((N, N), np.float32)
+    hm[18:22, 18:22] = 0.01  # the target, against a wall the mask keeps every grasp off
+    feasible = np.ones((2, R, N, N), bool)
+    feasible[Primitive.GRASP, :, 10:30, 10:30] = False
+    assert select(push_q, grasp_q, hm, 0.5, rule(), feasible=feasible).primitive == Primitive.PUSH
+    feasible[Primitive.GRASP, 3, 20, 20] = True  # one grasp on the target is left: take it
+    d = select(push_q, grasp_q, hm, 0.5, rule(), feasible=feasible)
+    assert (d.primitive, d.rotation, d.row, d.col) == (Primitive.GRASP, 3, 20, 20)
+
+
 def test_without_gate_the_larger_maximum_chooses():
     push_q, grasp_q = maps()
     push_q[4, 1, 2] = 3.0

@@ -121,7 +121,7 @@ class Agent:
         cell's fixtures allow (see :mod:`stablegrasp.policy.selection`)."""
         entropy = heightmap_entropy(heightmap, self.cfg.entropy)
         # With the gate the primitive is known before any Q map, greedy or exploring: only its network runs.
-        gated = gated_primitive(entropy, self.rule) if self.rule.entropy_gate and not grasp_only else None
+        gated = gated_primitive(entropy, self.rule, heightmap, feasible) if self.rule.entropy_gate and not grasp_only else None
         push_q, grasp_q = self.q_maps(heightmap, push=not grasp_only and gated != Primitive.GRASP,
                                       grasp=gated != Primitive.PUSH)
         greedy = select(push_q, grasp_q, heightmap, entropy, self.rule, excluded, feasible)
@@ -130,7 +130,7 @@ class Agent:
         if push_q is None:
             primitive = Primitive.GRASP
         elif self.rule.entropy_gate:
-            primitive = choose_primitive(push_q, grasp_q, entropy, self.rule)
+            primitive = choose_primitive(push_q, grasp_q, heightmap, entropy, self.rule, feasible)
         else:
             primitive = Primitive(int(self.rng.integers(2)))
         if self.method == "vpg":

@@ -109,21 +109,36 @@ def _argmax(scores: np.ndarray) -> tuple[int, int, int]:
     return int(k), int(row), int(col)
 
 
-def gated_primitive(entropy: float, rule: SelectionRule) -> Primitive:
-    """The entropy gate (eq. 1): push when H > threshold, else grasp."""
-    return Primitive.PUSH if entropy > rule.threshold else Primitive.GRASP
+def nothing_to_grasp(heightmap: np.ndarray, feasible: np.ndarray | None) -> bool:
+    """Whether the feasibility mask leaves no grasp on an occupied cell (a bin wall beside the target)."""
+    if feasible is None:
+        return False
+    return not (occupied_cells(heightmap)[None] & feasible[Primitive.GRASP]).any()
+
+
+def gated_primitive(entropy: float, rule: SelectionRule, heightmap: np.ndarray,
+                    feasible: np.ndarray | None = None) -> Primitive:
+    """The entropy gate (eq. 1): push when H > threshold, else grasp -- unless nothing is left to grasp.
+
+    The paper's gate reads the entropy alone, which knows nothing of fixtures. Beside a bin wall the mask
+    can rule out every grasp on an occupied cell; the argmax then lies on empty floor, and grasping
+    there cannot hold anything (0.5.0 on teeth: 69 of 195 evaluation grasps, all wasted, in 7 of 50
+    episodes; docs/diagnosis.md). Such a state pushes instead, which can move the target off the wall."""
+    if entropy > rule.threshold or nothing_to_grasp(heightmap, feasible):
+        return Primitive.PUSH
+    return Primitive.GRASP
 
 
 def choose_primitive(
-    push_q: np.ndarray | None, grasp_q: np.ndarray | None, entropy: float, rule: SelectionRule,
-    feasible: np.ndarray | None = None,
+    push_q: np.ndarray | None, grasp_q: np.ndarray | None, heightmap: np.ndarray, entropy: float,
+    rule: SelectionRule, feasible: np.ndarray | None = None,
 ) -> Primitive:
     """Gate or, without it, the primitive with the larger (feasible) Q maximum; with the gate the
     other primitive's Q map may be None (it is not looked at)."""
     if push_q is None:
         return Primitive.GRASP
     if rule.entropy_gate:
-        return gated_primitive(entropy, rule)
+        return gated_primitive(entropy, rule, heightmap, feasible)
     push_max = float(restrict(push_q, Primitive.PUSH, feasible).max())
     return Primitive.PUSH if push_max > float(restrict(grasp_q, Primitive.GRASP, feasible).max()) else Primitive.GRASP
 
@@ -160,5 +175,5 @@ def select(
     excluded: Sequence[Decision] = (), feasible: np.ndarray | None = None,
 ) -> Decision:
     """The greedy decision. ``push_q=None`` means grasps only (phase 1 of training)."""
-    primitive = choose_primitive(push_q, grasp_q, entropy, rule, feasible)
+    primitive = choose_primitive(push_q, grasp_q, heightmap, entropy, rule, feasible)
     return best_pixel(primitive, push_q, grasp_q, heightmap, rule, excluded, feasible)
