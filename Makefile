@@ -17,13 +17,13 @@ system-deps:
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
 	fi
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	$(MAKE) system-deps
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	# torch is pinned first so that nothing can pull a CUDA build.
-	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -e '.[test]'
+	$(BIN)/pip install -q -c constraints.txt torch==2.13.0
+	$(BIN)/pip install -q -c constraints.txt -e '.[test]'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -36,9 +36,10 @@ test: $(STAMP)
 clean:
 	rm -rf $(VENV) runs
 
-# The target-grasping table in the README: every set, ours and VPG, 3000 actions, 50 evaluation
-# episodes (about 20 minutes a run on one core; the 8 runs are Ray tasks, one per core, so give it
-# the cores or the hours; resumable: run it again after a kill). Then scripts/publish_benchmark.sh.
+# The target-grasping table in the README: every set, ours and VPG, each trained until its greedy curve
+# (50 scenes every 500 actions) converges or 5000 actions, then 200 evaluation episodes (about 30
+# minutes a run on one core; the runs are Ray tasks, one per core, so give it the cores or the hours;
+# resumable: run it again after a kill). Then scripts/publish_benchmark.sh.
 .PHONY: benchmark
 benchmark: $(STAMP)
-	$(BIN)/stablegrasp benchmark --out runs/benchmark --objects suspension teeth ycb blocks --variants ours vpg --steps 3000 --episodes 50 --quiet
+	$(BIN)/stablegrasp benchmark --out runs/benchmark --objects suspension teeth ycb blocks --variants ours vpg vpg-two-phase --steps 5000 --episodes 200 --eval-every 500 --until-converged --quiet
