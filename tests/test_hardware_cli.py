@@ -43,6 +43,20 @@ def test_without_devices_one_line_exit_2(tmp_path, capsys, command):
     assert "DeviceUnavailable: cannot reach the Robotiq URCap" in _one_error_line(capsys)
 
 
+def test_camera_only_check_opens_the_camera_alone_and_finds_the_surface(tmp_path, capsys, monkeypatch):
+    from test_hardware_realsense import fake_rs
+
+    from stablegrasp.hardware import realsense
+
+    log = []
+    monkeypatch.setattr(realsense, "import_pyrealsense2", lambda: fake_rs(["123"], log))
+    # No gripper or arm answers on this cell's ports: only the camera may be opened.
+    assert main(["real", "check", "--camera-only", "--config", str(_cell(tmp_path)), "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert "work surface 450.0 mm from the camera, optical axis 0.0 deg off its normal" in out
+    assert (tmp_path / "out" / "depth.png").is_file() and ("device", "123") in log and log[-1] == ("stop",)
+
+
 def test_run_without_devices_one_line_exit_2(tmp_path, capsys):
     from stablegrasp.config import load_config
     from stablegrasp.hardware.handeye import HandEyeResult, save_hand_eye

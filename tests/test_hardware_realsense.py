@@ -58,6 +58,9 @@ def fake_rs(devices, log):
             log.append(("start", config.streams))
             return SimpleNamespace(get_device=lambda: Device(devices[0]))
 
+        def stop(self):
+            log.append(("stop",))
+
         def wait_for_frames(self, timeout_ms):
             raw = np.full((H, W), int(0.45 / SCALE), np.uint16)
             raw[10:20, 10:20] = 0  # a hole

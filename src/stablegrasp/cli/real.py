@@ -1,6 +1,6 @@
 """`stablegrasp real {check,calibrate,run}`: the pipeline on a real UR + Robotiq 2F-85 + RealSense cell.
 
-    stablegrasp real check     --config cell.yaml [--out DIR]
+    stablegrasp real check     --config cell.yaml [--camera-only] [--out DIR]
     stablegrasp real calibrate --config cell.yaml [--recorded VIEWS_YAML] [--method M] [--out DIR]
     stablegrasp real run       --config cell.yaml [--dry-run] [--target CLASS | --target-xy X Y]
                                [--policy pretrained|RUN_DIR|FILE] [--method ours|vpg] [--out DIR]
@@ -30,6 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     actions = real.add_subparsers(dest="action", required=True, parser_class=type(real))
 
     check = actions.add_parser("check", help="connect to each device, report it, save one heightmap PNG")
+    check.add_argument("--camera-only", action="store_true",
+                       help="open the wrist camera alone: depth units, the work surface's distance, tilt and noise")
     check.set_defaults(func=run_check)
 
     calibrate = actions.add_parser("calibrate", help="eye-in-hand calibration with a ChArUco board")
@@ -89,6 +91,45 @@ def _heightmap(depth: np.ndarray, camera, grid, cfg: CellConfig, min_range_m: fl
     return heightmap_from_depth(depth, camera.intrinsics, pose, grid, cfg.surface_z_m, cfg.surface_bounds, top)
 
 
+SURFACE_TOLERANCE_M = 0.005  # a fitted work surface further than this from surface_z_m: check the hand-eye
+SURFACE_TILT_DEG = 2.0  # or tilted more than this
+
+
+def _surface(depth: np.ndarray, intrinsics, world_T_camera: np.ndarray):
+    """The work surface fitted to a depth image's points in the frame ``world_T_camera`` maps to."""
+    from stablegrasp.geometry.heightmap import depth_to_world
+    from stablegrasp.geometry.plane import fit_plane
+
+    return fit_plane(depth_to_world(depth, intrinsics, world_T_camera), towards=world_T_camera[:3, 3])
+
+
+def _camera_line(camera) -> str:
+    c, intr = camera.info, camera.intrinsics
+    return (f"camera: {c.name} serial {c.serial}, firmware {c.firmware}, pyrealsense2 {c.sdk_version}, "
+            f"depth scale {c.depth_scale_m} m, {intr.width}x{intr.height} fx {intr.fx:.1f} fy {intr.fy:.1f}")
+
+
+def _check_camera(cfg: CellConfig, expected_m: float, out: Path) -> None:
+    """``real check --camera-only``: the camera alone, held about ``expected_m`` above the surface."""
+    from stablegrasp.geometry.heightmap import check_depth_units
+    from stablegrasp.hardware.realsense import RealSenseCamera
+
+    camera = RealSenseCamera(cfg.camera, lambda: np.eye(4), np.eye(4))
+    try:
+        print(_camera_line(camera))
+        depth = camera.capture()
+        check_depth_units(depth, expected_m)
+        surface = _surface(depth, camera.intrinsics, np.eye(4))
+        print(f"camera: {(depth > 0).mean() * 100:.1f}% valid depth; work surface {surface.offset * 1000:.1f} mm "
+              f"from the camera, optical axis {surface.tilt_deg([0, 0, 1]):.1f} deg off its normal, "
+              f"{surface.inlier_share * 100:.0f}% of the points on it, noise {surface.rms_m * 1000:.2f} mm rms")
+        out.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(out / "depth.png"), np.clip(depth * 1000, 0, 65535).astype(np.uint16))
+        print(f"saved {out / 'depth.png'} (mm)")
+    finally:
+        camera.stop()
+
+
 @_hardware_errors_are_user_errors
 def run_check(args: argparse.Namespace) -> int:
     from stablegrasp.config import load_config
@@ -98,6 +139,9 @@ def run_check(args: argparse.Namespace) -> int:
 
     cfg = load_cell_config(args.config)
     objects = load_config(cfg.objects)
+    if args.camera_only:
+        _check_camera(cfg, objects.camera.capture_height_m, args.out)
+        return 0
     with open_cell(cfg, require_hand_eye=False) as cell:
         info = cell.arm.info()
         state = cell.arm.state()
@@ -107,9 +151,7 @@ def run_check(args: argparse.Namespace) -> int:
         g = cell.gripper.status()
         print(f"gripper: Robotiq 2F-85 at {cfg.gripper_host}:{cfg.gripper.port}, activated {g.activated}, "
               f"opening {g.opening_m * 1000:.1f} mm, object {g.object_detected}, fault {g.fault}")
-        c, intr = cell.camera.info, cell.camera.intrinsics
-        print(f"camera: {c.name} serial {c.serial}, firmware {c.firmware}, pyrealsense2 {c.sdk_version}, "
-              f"depth scale {c.depth_scale_m} m, {intr.width}x{intr.height} fx {intr.fx:.1f} fy {intr.fy:.1f}")
+        print(_camera_line(cell.camera))
         args.out.mkdir(parents=True, exist_ok=True)
         depth = cell.camera.capture()
         valid = depth > 0
@@ -129,6 +171,15 @@ def run_check(args: argparse.Namespace) -> int:
         print(f"heightmap: centred at {np.round(centre, 3).tolist()} m, max {np.nanmax(hm, initial=0.0) * 1000:.1f} mm, "
               f"{(np.nan_to_num(hm) > 0).mean() * 100:.1f}% occupied, {np.isnan(hm).mean() * 100:.1f}% unknown "
               f"-> {args.out / 'heightmap.png'}")
+        # The surface as the hand-eye calibration places it: where the cell's settings say, and level.
+        surface = _surface(depth, cell.camera.intrinsics, pose)
+        height = -surface.offset / surface.normal[2] if abs(surface.normal[2]) > 1e-6 else float("inf")
+        tilt = surface.tilt_deg([0, 0, 1])
+        verdict = ("agrees with the hand-eye calibration"
+                   if abs(height - cfg.surface_z_m) <= SURFACE_TOLERANCE_M and tilt <= SURFACE_TILT_DEG
+                   else "DOES NOT agree: check the hand-eye calibration and surface_z_m")
+        print(f"work surface: fitted at z = {height * 1000:.1f} mm (surface_z_m {cfg.surface_z_m * 1000:.1f} mm), "
+              f"tilted {tilt:.1f} deg, noise {surface.rms_m * 1000:.2f} mm rms: {verdict}")
     return 0
 
 
