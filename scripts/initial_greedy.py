@@ -33,13 +33,14 @@ def main() -> None:
 
     from stablegrasp.config import load_config
     from stablegrasp.learning.rewards import make_reward
+    from stablegrasp.method import Method
     from stablegrasp.policy.agent import NETWORK_WIDTH
     from stablegrasp.policy.network import PADDINGS, QNetworks
     from stablegrasp.world.env import GraspEnv
 
     torch.set_num_threads(1)
     cfg = load_config(args.objects)
-    env = GraspEnv(cfg, reward=make_reward("vpg", cfg.reward), phase="clutter")
+    env = GraspEnv(cfg, reward=make_reward(Method("vpg"), cfg.reward), phase="clutter")
     heightmaps = [env.reset(seed=800_000 + i)[0]["heightmap"] for i in range(args.scenes)]
     n = cfg.heightmap.pixels
     result = {"objects": cfg.name, "inits": args.inits, "scenes": args.scenes, "padding": {}}

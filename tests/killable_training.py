@@ -15,6 +15,7 @@ import torch  # noqa: E402
 
 from stablegrasp.config import load_config  # noqa: E402
 from stablegrasp.learning.trainer import Trainer, TrainSettings  # noqa: E402
+from stablegrasp.method import Method  # noqa: E402
 from test_env import make_env  # noqa: E402
 
 SETTINGS = {"learning.checkpoint_every": 3, "learning.phase1_max_steps": 6, "learning.replay_capacity": 64}
@@ -24,7 +25,7 @@ def main() -> None:
     out, steps = Path(sys.argv[1]), int(sys.argv[2])
     torch.set_num_threads(1)
     cfg = load_config("suspension").replace(**SETTINGS)
-    trainer = Trainer(cfg, TrainSettings(method="ours", steps=steps, seed=3), out, make_env=lambda c, r: make_env(c, r))
+    trainer = Trainer(cfg, TrainSettings(method=Method("ours"), steps=steps, seed=3), out, make_env=lambda c, r: make_env(c, r))
     if (out / "checkpoint.pt").is_file():
         trainer.restore()
     trainer.run(progress=False)

@@ -45,12 +45,13 @@ def test_collect_builds_one_table_from_every_set(tmp_path):
 
 def test_a_benchmark_run_draws_its_greedy_curve_on_its_own_seeds(tmp_path):
     from stablegrasp.config import load_config
-    from stablegrasp.evaluation.benchmark import VARIANTS, run_benchmark
+    from stablegrasp.evaluation.benchmark import run_benchmark
     from stablegrasp.evaluation.evaluate import CURVE_SEED_BASE
+    from stablegrasp.method import Method
     from test_env import make_env
 
     cfg = load_config("suspension").replace(**{"learning.checkpoint_every": 4, "learning.replay_capacity": 64})
-    results = run_benchmark([cfg], [VARIANTS["vpg"]], tmp_path, steps=4, episodes=2, progress=False,
+    results = run_benchmark([cfg], [Method.from_variant("vpg")], tmp_path, steps=4, episodes=2, progress=False,
                             make_env=make_env, eval_every=2, eval_episodes=3)
     row = results["sets"]["suspension"]["variants"]["vpg"]
     assert [p["step"] for p in row["greedy_curve"]] == [2, 4] and row["converged"] is False

@@ -4,6 +4,7 @@ import numpy as np
 
 from stablegrasp.config import load_config
 from stablegrasp.evaluation.media import EpisodeRecorder, decision_maps, decision_panel
+from stablegrasp.method import Method
 from stablegrasp.policy.agent import Agent
 from stablegrasp.task.planner import TaskPlanner
 from stablegrasp.task.sim_workcell import SimWorkcell
@@ -13,7 +14,7 @@ from stablegrasp.world.sim import SimCell
 
 def test_two_decisions_on_the_default_scene(tmp_path):
     cfg = load_config("suspension").replace(action_budget=2)
-    agent = Agent(cfg, "ours")
+    agent = Agent(cfg, Method("ours"))
     sim = SimCell(cfg, render_side=True)
     recorder = EpisodeRecorder(sim.render_side)
     cell = SimWorkcell(sim, make_scene(cfg, 0, "clutter"), frame=recorder.frame)

@@ -17,6 +17,7 @@ from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import HeightmapGrid, yaw_of_rotation
 from stablegrasp.interfaces import ObjectState
 from stablegrasp.learning.rewards import make_reward
+from stablegrasp.method import Method
 from stablegrasp.primitive import Primitive
 from stablegrasp.world.env import GraspEnv
 from stablegrasp.world.objects.model import Mesh, ObjectModel, Placement, Scene
@@ -108,7 +109,7 @@ def fake_scene(cfg, seed: int, phase: str) -> Scene:
 
 
 def make_env(cfg, reward=None, *, refuse: bool = False, phase: str = "clutter") -> GraspEnv:
-    reward = reward or make_reward("ours", cfg.reward)
+    reward = reward or make_reward(Method("ours"), cfg.reward)
     return GraspEnv(cfg, reward=reward, phase=phase, sim=FakeCell(cfg, refuse=refuse), scenes=fake_scene)
 
 

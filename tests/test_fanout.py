@@ -15,8 +15,9 @@ import pytest
 
 from stablegrasp.config import load_config
 from stablegrasp.errors import UserError
-from stablegrasp.evaluation.benchmark import VARIANTS, run_benchmark
+from stablegrasp.evaluation.benchmark import run_benchmark
 from stablegrasp.evaluation.evaluate import EvalSetup, evaluate, evaluate_parallel, seeded_jobs
+from stablegrasp.method import Method
 from stablegrasp.cluster import ray_session
 from stablegrasp.fanout import fan_out
 from stablegrasp.policy.agent import Agent
@@ -43,7 +44,7 @@ def cfg():
 @pytest.fixture(scope="module")
 def setup(cfg, tmp_path_factory):
     weights = tmp_path_factory.mktemp("policy") / "weights.pt"
-    Agent(cfg, "ours", seed=4).save(weights)  # untrained: any policy does for equality
+    Agent(cfg, Method("ours"), seed=4).save(weights)  # untrained: any policy does for equality
     return EvalSetup(cfg, weights, make_env=make_env)
 
 
@@ -81,14 +82,14 @@ def test_a_dead_workers_job_is_redone_once_and_a_user_error_comes_back_as_it_is(
 
 
 def test_benchmark_runs_as_ray_tasks_and_resumes_without_redoing(ray_cluster, cfg, tmp_path):
-    variants = [VARIANTS["ours"], VARIANTS["vpg"]]
+    variants = [Method.from_variant("ours"), Method.from_variant("vpg")]
     bench = partial(run_benchmark, [cfg], variants, tmp_path, steps=3, episodes=2, progress=False, make_env=make_env)
     results = bench(workers=2)
     rows = results["sets"]["suspension"]["variants"]
     assert list(rows) == ["ours", "vpg"] and all(r["training_actions"] == 3 for r in rows.values())
     assert "| suspension | vpg | 3 |" in (tmp_path / "results.md").read_text()
     assert (tmp_path / "suspension" / "learning_curves.png").is_file()
-    evaluations = {v.name: tmp_path / "suspension" / v.name / "evaluation.json" for v in variants}
+    evaluations = {v.variant: tmp_path / "suspension" / v.variant / "evaluation.json" for v in variants}
     written = {name: path.stat().st_mtime_ns for name, path in evaluations.items()}
     assert all(json.loads(p.read_text())["episodes"] == 2 for p in evaluations.values())
     again = bench(workers=0)  # finished runs and evaluations are reused, not redone

@@ -16,6 +16,7 @@ import stablegrasp
 from stablegrasp.config import load_config
 from stablegrasp.gym import TargetGrasp
 from stablegrasp.learning.rewards import make_reward
+from stablegrasp.method import Method
 from stablegrasp.primitive import Outcome, Primitive
 from stablegrasp.world.env import GraspEnv
 from test_env import HEIGHT_M, FakeCell, fake_scene
@@ -55,7 +56,7 @@ class ShadowCell(FakeCell):
 @pytest.fixture
 def env():
     cfg = load_config("suspension")
-    return TargetGrasp(GraspEnv(cfg, reward=make_reward("ours", cfg.reward), sim=ShadowCell(cfg), scenes=fake_scene))
+    return TargetGrasp(GraspEnv(cfg, reward=make_reward(Method("ours"), cfg.reward), sim=ShadowCell(cfg), scenes=fake_scene))
 
 
 def test_unknown_cells_read_zero_with_the_mask_set(env):

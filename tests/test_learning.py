@@ -12,6 +12,7 @@ from stablegrasp.errors import UserError
 from stablegrasp.learning.checkpoint import first_difference
 from stablegrasp.learning.replay import ReplayBuffer
 from stablegrasp.learning.trainer import TRAIN_SEED_BASE, Trainer, TrainSettings, epsilon_at, training_scene_seed
+from stablegrasp.method import Method
 from test_env import make_env
 
 
@@ -23,7 +24,7 @@ def cfg():
 
 
 def trainer(cfg, tmp_path, steps, method="ours"):
-    return Trainer(cfg, TrainSettings(method=method, steps=steps, seed=2), tmp_path, make_env=lambda c, r: make_env(c, r))
+    return Trainer(cfg, TrainSettings(method=Method(method), steps=steps, seed=2), tmp_path, make_env=lambda c, r: make_env(c, r))
 
 
 def test_training_seeds_never_meet_evaluation_seeds():
@@ -114,7 +115,7 @@ def test_an_action_that_changed_nothing_has_no_future(cfg, tmp_path):
     """VPG's label rule, for every method: a refused action's label is its reward (0), not γ V(s)."""
     for method in ("ours", "vpg"):
         out = tmp_path / method
-        t = Trainer(cfg, TrainSettings(method=method, steps=6, seed=2), out, make_env=lambda c, r: make_env(c, r, refuse=True))
+        t = Trainer(cfg, TrainSettings(method=Method(method), steps=6, seed=2), out, make_env=lambda c, r: make_env(c, r, refuse=True))
         t.run(progress=False)
         lines = _log(out)
         assert all(line["refused"] for line in lines)
@@ -131,7 +132,7 @@ def test_vpg_bootstraps_after_a_held_target_and_ours_does_not(cfg, tmp_path):
 
     labels = {}
     for method in ("ours", "vpg"):
-        t = Trainer(cfg, TrainSettings(method=method, steps=30, seed=2), tmp_path / method, make_env=always_holds)
+        t = Trainer(cfg, TrainSettings(method=Method(method), steps=30, seed=2), tmp_path / method, make_env=always_holds)
         t.run(progress=False)
         held = [line for line in _log(tmp_path / method) if line["target_held"]]
         assert held, f"{method}: no grasp in 30 actions"
@@ -144,7 +145,7 @@ def test_vpg_explores_the_primitive_and_exploits_the_pixel(cfg):
     from stablegrasp.policy.agent import Agent
     from stablegrasp.policy.selection import best_pixel
 
-    agent = Agent(cfg, "vpg", seed=3)
+    agent = Agent(cfg, Method("vpg"), seed=3)
     n = cfg.heightmap.pixels
     hm = np.zeros((n, n), np.float32)
     hm[30:40, 30:40] = 0.03
@@ -205,7 +206,7 @@ def test_greedy_curve_points_and_stop_at_convergence(cfg, tmp_path):
         calls.append(agent.nets.training)
         return _point(0.8)
 
-    settings = TrainSettings(method="ours", steps=40, seed=2, eval_every=3, until_converged=True)
+    settings = TrainSettings(method=Method("ours"), steps=40, seed=2, eval_every=3, until_converged=True)
     t = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r), greedy_eval=greedy_eval)
     t.run(progress=False)
     # Points at 3, 6, 9: three that agree end the run at step 9, not at the cap of 40.
@@ -221,7 +222,7 @@ def test_greedy_curve_points_and_stop_at_convergence(cfg, tmp_path):
 
 
 def test_greedy_curve_without_convergence_ends_with_the_final_policy(cfg, tmp_path):
-    settings = TrainSettings(method="vpg", steps=7, seed=2, eval_every=3)
+    settings = TrainSettings(method=Method("vpg"), steps=7, seed=2, eval_every=3)
     t = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r), greedy_eval=lambda agent: _point(0.5))
     t.run(progress=False)
     assert [p["step"] for p in t.progress.curve] == [3, 6, 7]
@@ -282,9 +283,9 @@ def test_a_rerun_without_resume_never_appends_to_an_earlier_runs_log(cfg, tmp_pa
 
 
 def test_vpg_two_phase_starts_with_grasps_on_the_target_alone(cfg, tmp_path):
-    settings = TrainSettings(method="vpg", steps=8, seed=2, two_phase=True)
+    settings = TrainSettings(method=Method("vpg", two_phase=True), steps=8, seed=2)
     t = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r))
-    assert t.progress.phase == 1 and TrainSettings(method="vpg").phase1 is False and TrainSettings().phase1 is True
+    assert t.progress.phase == 1 and Method("vpg").phase1 is False and TrainSettings().method.phase1 is True
     t.run(progress=False)
     lines = _log(tmp_path)
     assert lines[0]["phase"] == 1 and all(x["primitive"] == "grasp" for x in lines if x["phase"] == 1)

@@ -6,6 +6,7 @@ import torch
 from stablegrasp.config import load_config
 from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import HeightmapGrid, yaw_of_rotation
+from stablegrasp.method import Method
 from stablegrasp.policy.agent import Agent, resolve_policy
 from stablegrasp.policy.network import QNetwork, RotatedQ, canvas_size
 from stablegrasp.policy.selection import Decision, SelectionRule, grasp_scores, select
@@ -77,7 +78,7 @@ def test_without_gate_the_larger_maximum_chooses():
     push_q, grasp_q = maps()
     push_q[4, 1, 2] = 3.0
     hm = np.zeros((N, N), np.float32)
-    vpg = SelectionRule.for_method("vpg", 1.0, 0.1)
+    vpg = SelectionRule.for_method(Method("vpg"), 1.0, 0.1)
     assert not vpg.entropy_gate and not vpg.action_prior
     d = select(push_q, grasp_q, hm, 0.0, vpg)
     assert (d.primitive, d.rotation, d.row, d.col) == (Primitive.PUSH, 4, 1, 2)
@@ -138,17 +139,17 @@ def test_exploration_with_the_prior_grasps_on_objects():
     for _ in range(6):
         a = agent.act(hm, epsilon=1.0, grasp_only=True)
         assert a.explored and a.decision.primitive == Primitive.GRASP and hm[a.decision.row, a.decision.col] == 0.02
-    vpg = Agent(cfg, "vpg", seed=3)
+    vpg = Agent(cfg, Method("vpg"), seed=3)
     primitives = {vpg.act(hm, epsilon=1.0).decision.primitive for _ in range(12)}
     assert primitives == {Primitive.GRASP, Primitive.PUSH}
 
 
 def test_weights_round_trip_and_bad_files(tmp_path):
     cfg = load_config("suspension")
-    agent = Agent(cfg, entropy_gate=False, threshold=0.8)
+    agent = Agent(cfg, Method("ours", entropy_gate=False), threshold=0.8)
     agent.save(tmp_path / "weights.pt")
     loaded = Agent.load(resolve_policy(str(tmp_path), "suspension", "ours"), cfg)
-    assert not loaded.rule.entropy_gate and loaded.rule.threshold == 0.8
+    assert not loaded.rule.entropy_gate and loaded.rule.threshold == 0.8 and loaded.method == agent.method
     hm = np.random.default_rng(0).uniform(0, 0.05, (cfg.heightmap.pixels,) * 2).astype(np.float32)
     assert np.allclose(agent.q_maps(hm)[1], loaded.q_maps(hm)[1])
     with pytest.raises(UserError, match="trained on suspension, not ycb"):
@@ -211,7 +212,7 @@ def test_unknown_cells_are_their_own_channel_and_never_occupied():
 def test_shipped_weights_load_for_their_set(name, method):
     cfg = load_config(name)
     agent = Agent.load(resolve_policy("pretrained", name, method), cfg)
-    assert agent.method == method and agent.rule.entropy_gate == (method == "ours")
+    assert agent.method.name == method and agent.rule.entropy_gate == (method == "ours")
     if agent.rule.entropy_gate:  # the calibrated threshold travels with the weights that use it
         assert agent.rule.threshold == cfg.entropy.threshold
 

@@ -4,6 +4,7 @@ import pytest
 from stablegrasp.config import RewardConfig
 from stablegrasp.geometry.heightmap import heightmap_changed
 from stablegrasp.learning.rewards import make_reward, stability_reward
+from stablegrasp.method import Method
 from stablegrasp.primitive import Outcome
 
 CFG = RewardConfig()
@@ -36,20 +37,20 @@ def test_units_decide_the_slope():
 
 
 def test_ours_grasp_reward_only_for_a_held_target():
-    reward = make_reward("ours", CFG)
+    reward = make_reward(Method("ours"), CFG)
     assert reward(outcome(held=False)) == 0.0
     assert reward(outcome(drift=(0.01, 0.0), rot=0.5)) == pytest.approx(0.5 / 2 + 0.5 / 1.5)
-    assert make_reward("ours", CFG, stability=False)(outcome(drift=(0.01, 0.0), rot=0.5)) == 1.0
+    assert make_reward(Method("ours", stability_reward=False), CFG)(outcome(drift=(0.01, 0.0), rot=0.5)) == 1.0
 
 
 def test_ours_push_reward_is_the_entropy_drop():
-    reward = make_reward("ours", CFG)
+    reward = make_reward(Method("ours"), CFG)
     assert reward(outcome("push", held=False, h0=1.7, h1=1.2)) == pytest.approx(0.5)
     assert reward(outcome("push", held=False, h0=1.2, h1=1.5)) == pytest.approx(-0.3)
 
 
 def test_vpg_rewards():
-    reward = make_reward("vpg", CFG)
+    reward = make_reward(Method("vpg"), CFG)
     before = np.zeros((20, 20), np.float32)
     moved = before.copy()
     moved[:5, :5] = 0.03  # 25 cells > change_min_pixels (20)

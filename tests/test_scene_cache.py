@@ -19,6 +19,7 @@ import stablegrasp
 from stablegrasp.config import load_config
 from stablegrasp.errors import UserError
 from stablegrasp.learning.rewards import make_reward
+from stablegrasp.method import Method
 from stablegrasp.primitive import Primitive
 from stablegrasp.world import scene_cache, scenes
 from stablegrasp.world.env import GraspEnv
@@ -34,7 +35,7 @@ SEED = 4
 
 def cached_env(monkeypatch, folder: Path) -> GraspEnv:
     monkeypatch.setenv(CACHE_ENV, str(folder))
-    return GraspEnv(CFG, reward=make_reward("ours", CFG.reward))
+    return GraspEnv(CFG, reward=make_reward(Method("ours"), CFG.reward))
 
 
 def count_builds(monkeypatch) -> list[int]:
@@ -280,7 +281,7 @@ def test_the_environment_turns_off_and_relocates_the_cache(tmp_path, monkeypatch
 def test_only_seeded_scenes_of_the_default_cell_and_factory_are_cached(tmp_path, monkeypatch):
     monkeypatch.setenv(CACHE_ENV, str(tmp_path))
     assert make_env(CFG).scene_cache is None  # a fake cell and scene factory: the key cannot describe them
-    env = GraspEnv(CFG, reward=make_reward("ours", CFG.reward))
+    env = GraspEnv(CFG, reward=make_reward(Method("ours"), CFG.reward))
     assert env.scene_cache is not None
     case = box_scene([((0.04, 0.04, 0.04), 0.0, 0.0, 0.0)])  # given explicitly, as VPG's test cases are
     env.reset(seed=0, options={"scene": case})

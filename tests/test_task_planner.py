@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from stablegrasp.config import load_config
+from stablegrasp.method import Method
 from stablegrasp.perception.detect import Detection
 from stablegrasp.policy.agent import Agent
 from stablegrasp.task.planner import GraspResult, TaskPlanner
@@ -53,7 +54,7 @@ class ScriptedCell:
 
 
 def planner(cell):
-    return TaskPlanner(cell, Agent(CFG, "ours"), CFG, log=lambda _: None)
+    return TaskPlanner(cell, Agent(CFG, Method("ours")), CFG, log=lambda _: None)
 
 
 SCENE = [("cap", (0.10, 0.0)), ("spring", (0.0, 0.01)), ("shaft", (-0.05, 0.05))]

@@ -17,6 +17,7 @@ import numpy as np
 
 from stablegrasp.config import load_config
 from stablegrasp.learning.rewards import make_reward
+from stablegrasp.method import Method
 from stablegrasp.world.env import GraspEnv, named_depth_noise
 
 
@@ -77,5 +78,5 @@ def make_env(objects: str, *, method: str = "ours", depth_noise: str | None = No
         if depth_noise not in MODELS:
             raise ValueError(f"unknown depth_noise {depth_noise!r}; choose one of {', '.join(MODELS)} or None")
     cfg = load_config(objects)
-    env = GraspEnv(cfg, reward=make_reward(method, cfg.reward), phase=phase, depth_noise=named_depth_noise(depth_noise))
+    env = GraspEnv(cfg, reward=make_reward(Method(method), cfg.reward), phase=phase, depth_noise=named_depth_noise(depth_noise))
     return TargetGrasp(env)

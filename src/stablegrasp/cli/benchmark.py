@@ -48,14 +48,13 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from stablegrasp.config import load_config
-    from stablegrasp.evaluation.benchmark import VARIANTS, run_benchmark
+    from stablegrasp.evaluation.benchmark import run_benchmark
     from stablegrasp.cli.checks import check_budget, check_greedy_curve
     from stablegrasp.evaluation.evaluate import evaluation_seeds
     from stablegrasp.cluster import check_workers, ray_session
+    from stablegrasp.method import Method
 
-    unknown = [v for v in args.variants if v not in VARIANTS]
-    if unknown:
-        raise UserError(f"unknown variant {unknown[0]!r}; choose from {', '.join(VARIANTS)}")
+    variants = [Method.from_variant(v) for v in dict.fromkeys(args.variants)]  # an unknown name: UserError
     check_budget(args.steps, args.seed)
     if args.episodes <= 0:
         raise UserError(f"--episodes must be > 0, not {args.episodes}")
@@ -70,7 +69,6 @@ def run(args: argparse.Namespace) -> int:
     check_workers(args.workers, args.ray_address)
     # A set named twice would be two jobs training the same run directory at once.
     configs = list({cfg.name: cfg for cfg in (load_config(o, args.set) for o in args.objects)}.values())
-    variants = [VARIANTS[v] for v in dict.fromkeys(args.variants)]
     # Another node's workers start in another directory; local ones in this one.
     out = args.out.resolve() if args.ray_address else args.out
     bench = partial(run_benchmark, configs, variants, out, steps=args.steps, episodes=args.episodes,

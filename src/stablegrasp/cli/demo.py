@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
     summary = {
         **summarise(records),
         "object_set": cfg.name,
-        "method": agent.method,
+        "method": agent.method.name,
         "scene_seed": args.seed,
         "targets": [asdict(r) for r in reports],
         "ground_truth": {

@@ -59,12 +59,11 @@ def run(args: argparse.Namespace) -> int:
 
     from stablegrasp.cli.checks import check_budget, check_greedy_curve
     from stablegrasp.learning.trainer import Trainer, TrainSettings
+    from stablegrasp.method import Method
 
     check_budget(args.steps, args.seed)
-    if args.method == "vpg" and (args.no_entropy_gate or args.no_action_prior or args.no_stability_reward):
-        raise UserError("the --no-* ablation switches apply to --method ours (VPG has neither gate, prior nor stability reward)")
-    if args.method == "ours" and args.two_phase:
-        raise UserError("--two-phase applies to --method vpg: ours always trains in the paper's two phases")
+    method = Method.from_flags(args.method, no_entropy_gate=args.no_entropy_gate, no_action_prior=args.no_action_prior,
+                               no_stability_reward=args.no_stability_reward, two_phase=args.two_phase)
     check_greedy_curve(args.eval_every, args.eval_episodes, args.until_converged)
     from stablegrasp.cluster import check_workers
 
@@ -72,11 +71,7 @@ def run(args: argparse.Namespace) -> int:
     device = resolve_device(args.device)
     cfg = load_config(args.objects, args.set)
     settings = TrainSettings(
-        method=args.method,
-        entropy_gate=not args.no_entropy_gate,
-        action_prior=not args.no_action_prior,
-        stability_reward=not args.no_stability_reward,
-        two_phase=True if args.two_phase else None,
+        method=method,
         steps=args.steps,
         seed=args.seed,
         depth_noise=args.depth_noise,

@@ -4,7 +4,9 @@
                           [--workers N] [--ray-address HOST:PORT]
 
 A benchmark directory holds one run directory per (set, variant), each trained with the same action
-budget and seed and evaluated greedily on the same evaluation seeds (disjoint from training seeds):
+budget and seed and evaluated greedily on the same evaluation seeds (disjoint from training seeds).
+A variant is a :class:`~stablegrasp.method.Method`, named by :attr:`~stablegrasp.method.Method.variant`
+(:data:`stablegrasp.method.VARIANTS`):
 
     DIR/<set>/<variant>/          the trainer's run directory (checkpoint, weights, actions.jsonl, curves)
     DIR/<set>/<variant>/evaluation.json
@@ -27,7 +29,6 @@ be on a filesystem every node shares (local Ray workers run in this process's di
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -46,44 +47,18 @@ from stablegrasp.evaluation.evaluate import (
 )
 from stablegrasp.evaluation.metrics import sample_efficiency
 from stablegrasp.learning.trainer import Trainer, TrainSettings
+from stablegrasp.method import VARIANTS, Method
 from stablegrasp.storage import write_json
 from stablegrasp.world.env import GRASP_OUTCOMES
 
 
-@dataclass(frozen=True)
-class Variant:
-    name: str
-    method: str
-    entropy_gate: bool = True
-    action_prior: bool = True
-    stability_reward: bool = True
-    two_phase: bool | None = None  # None: the method's own phases (TrainSettings.two_phase)
-
-
-VARIANTS = {
-    v.name: v
-    for v in (
-        Variant("ours", "ours"),
-        Variant("vpg", "vpg", entropy_gate=False, action_prior=False, stability_reward=False),
-        Variant("vpg-two-phase", "vpg", entropy_gate=False, action_prior=False, stability_reward=False, two_phase=True),
-        Variant("ours-no-entropy-gate", "ours", entropy_gate=False),
-        Variant("ours-no-action-prior", "ours", action_prior=False),
-        Variant("ours-no-stability-reward", "ours", stability_reward=False),
-    )
-}
-
-
-def train_variant(cfg: ObjectSetConfig, variant: Variant, steps: int, seed: int, run_dir: Path, progress: bool,
+def train_variant(cfg: ObjectSetConfig, variant: Method, steps: int, seed: int, run_dir: Path, progress: bool,
                   make_env: EnvFactory | None = None, *, eval_every: int = 0, eval_episodes: int = 50,
                   until_converged: bool = False) -> bool:
     """Train (or resume) one variant's run to ``steps`` actions (or to convergence of its greedy curve,
     :mod:`stablegrasp.learning.trainer`); False when it had finished already."""
     settings = TrainSettings(
-        method=variant.method,
-        entropy_gate=variant.entropy_gate,
-        action_prior=variant.action_prior,
-        stability_reward=variant.stability_reward,
-        two_phase=variant.two_phase,
+        method=variant,
         steps=steps,
         seed=seed,
         eval_every=eval_every,
@@ -103,17 +78,17 @@ def train_variant(cfg: ObjectSetConfig, variant: Variant, steps: int, seed: int,
     return True
 
 
-def run_variant(cfg: ObjectSetConfig, variant: Variant, out: Path, *, steps: int, episodes: int, seed: int,
+def run_variant(cfg: ObjectSetConfig, variant: Method, out: Path, *, steps: int, episodes: int, seed: int,
                 progress: bool, make_env: EnvFactory | None = None, **curve: Any) -> dict[str, Any]:
     """One job: train (or resume) a variant's run, evaluate it unless its evaluation is current; its row
     of the table (:func:`summarise_run`). ``make_env(cfg, reward)``: tests' env over a fake cell;
     ``curve``: the greedy curve's settings (``eval_every``, ``eval_episodes``, ``until_converged``)."""
-    run_dir = out / cfg.name / variant.name
-    print(f"== {cfg.name} / {variant.name}: training to {steps} actions in {run_dir}", flush=True)
+    run_dir = out / cfg.name / variant.variant
+    print(f"== {cfg.name} / {variant.variant}: training to {steps} actions in {run_dir}", flush=True)
     trained = train_variant(cfg, variant, steps, seed, run_dir, progress, make_env, **curve)
     eval_path = run_dir / "evaluation.json"
     if trained or not eval_path.is_file():  # new weights: the old evaluation is stale
-        print(f"== {cfg.name} / {variant.name}: evaluating {episodes} episodes", flush=True)
+        print(f"== {cfg.name} / {variant.variant}: evaluating {episodes} episodes", flush=True)
         env, agent = EvalSetup(cfg, run_dir / "weights.pt", make_env=make_env).build()
         seeds = evaluation_seeds(0, episodes)
         records = evaluate(env, agent, seeded_jobs(seeds), total=episodes, progress=progress)
@@ -131,7 +106,7 @@ def _run_variant_task(*args: Any, **kwargs: Any) -> dict[str, Any]:
 
 def run_benchmark(
     configs: list[ObjectSetConfig],
-    variants: list[Variant],
+    variants: list[Method],
     out: Path,
     *,
     steps: int,
@@ -159,15 +134,15 @@ def run_benchmark(
         # max_retries=0: fan_out redoes a job whose worker died, once, and says so.
         task = ray.remote(num_cpus=1, max_retries=0)(_run_variant_task)
         finished = fan_out(jobs, lambda j, _: task.remote(*j, **job.keywords, progress=False), slots=workers,
-                           label=lambda j: f"{j[0].name} / {j[1].name}")
+                           label=lambda j: f"{j[0].name} / {j[1].variant}")
     left = {name: len(variants) for name in tables}
     for index, row in finished:
         cfg, variant = jobs[index]
-        rows = {**tables[cfg.name], variant.name: row}
+        rows = {**tables[cfg.name], variant.variant: row}
         tables[cfg.name] = {name: rows[name] for name in VARIANTS if name in rows}  # one order, whatever finished first
         write_json(out / cfg.name / "results.json", {**header, "variants": tables[cfg.name]})
         left[cfg.name] -= 1
-        print(f"== {cfg.name} / {variant.name}: done", flush=True)
+        print(f"== {cfg.name} / {variant.variant}: done", flush=True)
         if not left[cfg.name]:
             _plot_set(cfg.name, out, [VARIANTS[name] for name in tables[cfg.name]])
             collect(out)
@@ -240,7 +215,7 @@ def summarise_run(run_dir: Path) -> dict[str, Any]:
     }
 
 
-def _plot_set(name: str, out: Path, variants: list[Variant]) -> None:
+def _plot_set(name: str, out: Path, variants: list[Method]) -> None:
     """DIR/<set>/learning_curves.png (rolling training target success of every variant) and, where the
     runs drew greedy curves, DIR/<set>/greedy_curves.png (the paper's Fig. 6: greedy target success
     with 95% bands)."""
@@ -248,7 +223,7 @@ def _plot_set(name: str, out: Path, variants: list[Variant]) -> None:
 
     fig, ax = success_axes()
     for variant in variants:
-        log = out / name / variant.name / "actions.jsonl"
+        log = out / name / variant.variant / "actions.jsonl"
         if not log.is_file():
             continue
         lines = [json.loads(x) for x in log.read_text().splitlines() if x.strip()]
@@ -257,10 +232,10 @@ def _plot_set(name: str, out: Path, variants: list[Variant]) -> None:
         for line in lines:
             ends[line["episode"]] = (line["step"], bool(line["target_held"]))
         x, y = rolling_rate(sorted(ends.values()), WINDOW)
-        ax.plot(x, y, label=variant.name)
+        ax.plot(x, y, label=variant.variant)
     save_success_plot(fig, ax, out / name / "learning_curves.png", f"target success (rolling {WINDOW} episodes)",
                       f"{name}: learning curves")
-    curves = {v.name: out / name / v.name / "greedy_curve.json" for v in variants}
+    curves = {v.variant: out / name / v.variant / "greedy_curve.json" for v in variants}
     curves = {variant: json.loads(path.read_text())["points"] for variant, path in curves.items() if path.is_file()}
     if curves:
         fig, ax = success_axes()

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from tqdm import tqdm
@@ -45,7 +45,7 @@ def make_eval_env(cfg: ObjectSetConfig, agent: Agent, depth_noise: str | None = 
                   make_env: EnvFactory | None = None) -> GraspEnv:
     """The env of an evaluation, in clutter; the method's own reward only feeds the log. ``make_env``
     replaces the simulated cell's env (depth noise is then the factory's business)."""
-    reward = make_reward(agent.method, cfg.reward, stability=True)
+    reward = make_reward(replace(agent.method, stability_reward=True), cfg.reward)  # whatever the run trained with
     if make_env is not None:
         return make_env(cfg, reward)
     return GraspEnv(cfg, reward=reward, phase="clutter", depth_noise=named_depth_noise(depth_noise))
@@ -157,7 +157,7 @@ def evaluate(
 ) -> list[EpisodeRecord]:
     """One episode per (seed, scene) job, one after another in this process."""
     finished = ((i, run_episode(env, agent, seed=seed, scene=scene)) for i, (seed, scene) in enumerate(jobs))
-    return _in_job_order(finished, total, f"evaluate {agent.cfg.name}/{agent.method}", progress)
+    return _in_job_order(finished, total, f"evaluate {agent.cfg.name}/{agent.method.name}", progress)
 
 
 def evaluate_parallel(setup: EvalSetup, jobs: Sequence[Job], *, workers: int, progress: bool = True) -> list[EpisodeRecord]:
@@ -222,7 +222,7 @@ def report(cfg: ObjectSetConfig, agent: Agent, records: list[EpisodeRecord], **s
     return {
         **summarise(records),
         "object_set": cfg.name,
-        "method": agent.method,
+        "method": agent.method.name,
         "policy": agent.metadata(),
         "settings": {**settings, "config": config_to_dict(cfg)},
         "per_episode": [vars(r) for r in records],

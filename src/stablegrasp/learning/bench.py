@@ -64,9 +64,10 @@ def bench_train(args: argparse.Namespace) -> dict[str, Any]:
 
 def _bench_one(cfg, workers: int, steps: int, seed: int) -> dict[str, Any]:
     from stablegrasp.learning.trainer import Trainer, TrainSettings
+    from stablegrasp.method import Method
 
     with tempfile.TemporaryDirectory() as tmp:
-        trainer = Trainer(cfg, TrainSettings(method="ours", steps=steps, seed=seed, workers=workers), Path(tmp),
+        trainer = Trainer(cfg, TrainSettings(method=Method("ours"), steps=steps, seed=seed, workers=workers), Path(tmp),
                           start_phase=2)
         wall, cpu = time.perf_counter(), time.process_time()
         trainer.run(progress=False)

@@ -20,6 +20,7 @@ import numpy as np
 
 from stablegrasp.config import RewardConfig
 from stablegrasp.geometry.heightmap import heightmap_changed
+from stablegrasp.method import Method
 from stablegrasp.primitive import Outcome, RewardFn
 
 
@@ -55,10 +56,9 @@ def vpg_reward(cfg: RewardConfig) -> RewardFn:
     return reward
 
 
-def make_reward(method: str, cfg: RewardConfig, *, stability: bool = True) -> RewardFn:
-    """The reward function of ``ours`` (optionally without the stability term) or ``vpg``."""
-    if method == "ours":
-        return ours_reward(cfg, stability=stability)
-    if method == "vpg":
+def make_reward(method: Method, cfg: RewardConfig) -> RewardFn:
+    """The reward function of ``ours`` (without the stability term when ``method.stability_reward`` is
+    off) or ``vpg``."""
+    if method.name == "vpg":
         return vpg_reward(cfg)
-    raise ValueError(f"unknown method {method!r}; choose ours or vpg")
+    return ours_reward(cfg, stability=method.stability_reward)

@@ -26,6 +26,7 @@ import numpy as np
 from stablegrasp.config import ObjectSetConfig
 from stablegrasp.geometry.heightmap import heightmap_changed
 from stablegrasp.learning.rewards import make_reward
+from stablegrasp.method import Method
 from stablegrasp.policy.agent import Action, Agent
 from stablegrasp.primitive import RewardFn
 from stablegrasp.world.env import GraspEnv, named_depth_noise
@@ -62,11 +63,11 @@ class Transition:
         return self.terminated or self.truncated
 
 
-def bootstraps(method: str, terminated: bool, held: bool) -> bool:
+def bootstraps(method: Method, terminated: bool, held: bool) -> bool:
     """Whether the label looks at the next state. A terminated episode has no future for ours; VPG's
     trainer knows no episode end and bootstraps after a held target too (from the heightmap left
     where the target was). A truncation bootstraps."""
-    return not terminated or (method == "vpg" and held)
+    return not terminated or (method.name == "vpg" and held)
 
 
 def next_value(greedy_q: float | None, changed: bool) -> float:
@@ -89,9 +90,8 @@ class Rollout:
         self.next_episode = index if next_episode is None else next_episode
         # An actor's own exploration stream, different per actor and per (resumed) starting episode.
         seed = settings.seed + 1 + 7919 * (index + 1) + 104_729 * self.next_episode
-        self.agent = agent or Agent(cfg, settings.method, entropy_gate=settings.entropy_gate,
-                                    action_prior=settings.action_prior, seed=seed)
-        reward = make_reward(settings.method, cfg.reward, stability=settings.stability_reward)
+        self.agent = agent or Agent(cfg, settings.method, seed=seed)
+        reward = make_reward(settings.method, cfg.reward)
         if make_env is not None:
             self.env = make_env(cfg, reward)
         else:

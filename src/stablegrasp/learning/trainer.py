@@ -28,9 +28,9 @@ Phases (method ``ours``): (1) grasps only, target alone at the centre ("alone" s
 network learns, until the rolling grasp success over the last ``phase1_window`` grasps reaches
 ``phase1_success`` or ``phase1_max_steps`` actions have passed -- checked at episode ends; (2)
 clutter, both primitives, both networks. VPG: phase 2 from the first step, as VPG's paper trains it;
-``two_phase`` gives VPG the paper's phase 1 too (VPG's rewards and rule, our phases). ε decays linearly from
-``epsilon_start`` to ``epsilon_end`` over ``epsilon_decay_steps`` actions, restarting with each phase
-(phase 2 has a push network to learn from scratch).
+``Method.two_phase`` (:mod:`stablegrasp.method`) gives VPG the paper's phase 1 too (VPG's rewards and
+rule, our phases). ε decays linearly from ``epsilon_start`` to ``epsilon_end`` over
+``epsilon_decay_steps`` actions, restarting with each phase (phase 2 has a push network to learn from scratch).
 
 Optimiser: Adam, learning rate ``learning.learning_rate``, weight decay ``learning.weight_decay``.
 
@@ -60,7 +60,7 @@ import json
 import random
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Callable, Iterable, Protocol
 
@@ -75,6 +75,7 @@ from stablegrasp.learning.checkpoint import load_checkpoint, save_checkpoint
 from stablegrasp.learning.curves import intervals_agree, plot_greedy_curve, plot_learning_curves
 from stablegrasp.learning.replay import ReplayBuffer
 from stablegrasp.learning.rollout import SEEDS_PER_RUN, TRAIN_SEED_BASE, Rollout, Transition, training_scene_seed
+from stablegrasp.method import Method
 from stablegrasp.policy.agent import Agent
 from stablegrasp.primitive import Primitive
 from stablegrasp.storage import remove_stale_temporaries, write_json, write_text
@@ -88,10 +89,7 @@ __all__ = ["SEEDS_PER_RUN", "TRAIN_SEED_BASE", "Progress", "StepTimes", "TrainSe
 class TrainSettings:
     """What a run was asked to do; recorded in settings.json and checked on --resume."""
 
-    method: str = "ours"  # ours | vpg
-    entropy_gate: bool = True
-    action_prior: bool = True
-    stability_reward: bool = True
+    method: Method = Method()  # ours or vpg, its switches and phases
     steps: int = 3000  # actions in total, both phases
     seed: int = 0
     depth_noise: str | None = None  # wrist camera noise model (l515, d435) or None
@@ -99,19 +97,21 @@ class TrainSettings:
     eval_every: int = 0  # actions between greedy-curve points; 0: no greedy curve
     eval_episodes: int = 50  # scenes of each greedy-curve point
     until_converged: bool = False  # stop when the greedy curve has converged (steps is the cap)
-    two_phase: bool | None = None  # phase 1 first (grasps, target alone); None: the method's own (ours yes, VPG no)
-
-    @property
-    def phase1(self) -> bool:
-        """Whether the run starts with the paper's phase 1."""
-        return self.method == "ours" if self.two_phase is None else self.two_phase
 
 
 def resolved_settings(cfg: ObjectSetConfig, settings: TrainSettings) -> dict[str, Any]:
-    """Everything that decides the run, as plain data."""
+    """Everything that decides the run, as plain data. The method is spread flat, in the keys and
+    order settings.json has always had (``two_phase`` last of the settings): --resume compares them."""
+    m = settings.method
+    rest = {f.name: getattr(settings, f.name) for f in fields(settings) if f.name != "method"}
     return {
         "version": __version__,
-        **asdict(settings),
+        "method": m.name,
+        "entropy_gate": m.entropy_gate,
+        "action_prior": m.action_prior,
+        "stability_reward": m.stability_reward,
+        **rest,
+        "two_phase": m.two_phase,
         "optimiser": "Adam",
         "learning_rate": cfg.learning.learning_rate,
         "weight_decay": cfg.learning.weight_decay,
@@ -222,20 +222,14 @@ class Trainer:
         torch.manual_seed(settings.seed)
         random.seed(settings.seed)
         self.rng = np.random.default_rng(settings.seed)  # replay draws
-        self.agent = Agent(
-            cfg,
-            settings.method,
-            entropy_gate=settings.entropy_gate,
-            action_prior=settings.action_prior,
-            seed=settings.seed + 1,
-        )
+        self.agent = Agent(cfg, settings.method, seed=settings.seed + 1)
         self.agent.nets.to(self.device)
         self.optimiser = torch.optim.Adam(
             self.agent.nets.parameters(), lr=cfg.learning.learning_rate, weight_decay=cfg.learning.weight_decay
         )
         self.replay = ReplayBuffer(cfg.learning.replay_capacity, cfg.heightmap.pixels)
         self._make_env = make_env
-        phase = start_phase or (1 if settings.phase1 else 2)
+        phase = start_phase or (1 if settings.method.phase1 else 2)
         self.progress = Progress(phase=phase, phase2_start_step=None if phase == 1 else 0,
                                  next_episodes=list(range(max(settings.workers, 1))))
         self.reset_seconds: list[float] = []  # building each episode's scene (not part of a step)
@@ -416,10 +410,10 @@ class Trainer:
         }
 
     def _title(self) -> str:
-        s = self.settings
-        off = [name for name, on in (("gate", s.entropy_gate), ("prior", s.action_prior), ("stability", s.stability_reward)) if not on]
-        phases = " (two phases)" if s.method == "vpg" and s.phase1 else ""
-        return f"{self.cfg.name} / {s.method}{phases}" + (f" (no {', no '.join(off)})" if off and s.method == "ours" else "")
+        m = self.settings.method
+        off = [name for name, on in (("gate", m.entropy_gate), ("prior", m.action_prior), ("stability", m.stability_reward)) if not on]
+        phases = " (two phases)" if m.name == "vpg" and m.phase1 else ""
+        return f"{self.cfg.name} / {m.name}{phases}" + (f" (no {', no '.join(off)})" if off and m.name == "ours" else "")
 
     # -- checkpoints ---------------------------------------------------------------------------------
 
@@ -445,7 +439,7 @@ class Trainer:
         """Continue from RUN_DIR/checkpoint.pt; the action log is cut back to the checkpoint's step."""
         # Without the gate the entropy threshold plays no part (VPG, --no-entropy-gate): a recalibrated
         # threshold must not stop such a run from resuming.
-        unused = () if self.settings.entropy_gate else ("config.entropy.threshold",)
+        unused = () if self.settings.method.entropy_gate else ("config.entropy.threshold",)
         state = load_checkpoint(self.out / "checkpoint.pt", self.resolved, unused)
         self.agent.nets.load_state_dict(state["nets"])
         self.optimiser.load_state_dict(state["optimiser"])

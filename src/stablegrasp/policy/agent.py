@@ -31,6 +31,7 @@ import torch
 from stablegrasp.config import ObjectSetConfig
 from stablegrasp.errors import UserError
 from stablegrasp.geometry.entropy import heightmap_entropy
+from stablegrasp.method import Method
 from stablegrasp.policy.network import QNetworks
 from stablegrasp.policy.selection import (
     Decision,
@@ -68,10 +69,8 @@ class Agent:
     def __init__(
         self,
         cfg: ObjectSetConfig,
-        method: str = "ours",
+        method: Method = Method(),
         *,
-        entropy_gate: bool = True,
-        action_prior: bool = True,
         threshold: float | None = None,
         prior_height_unit_m: float | None = None,
         centre_channel: str = "proximity",
@@ -84,8 +83,6 @@ class Agent:
             method,
             cfg.entropy.threshold if threshold is None else threshold,
             cfg.entropy.max_height_m,
-            entropy_gate=entropy_gate,
-            action_prior=action_prior,
             prior_height_unit_m=cfg.learning.prior_height_unit_m if prior_height_unit_m is None else prior_height_unit_m,
         )
         self.nets = QNetworks(cfg.heightmap.pixels, cfg.learning.rotations, cfg.entropy.max_height_m, NETWORK_WIDTH,
@@ -133,7 +130,7 @@ class Agent:
             primitive = choose_primitive(push_q, grasp_q, heightmap, entropy, self.rule, feasible)
         else:
             primitive = Primitive(int(self.rng.integers(2)))
-        if self.method == "vpg":
+        if self.method.name == "vpg":
             decision = best_pixel(primitive, push_q, grasp_q, heightmap, self.rule, excluded, feasible)
             return Action(decision, greedy, entropy, explored=True)
         k, row, col = self._random_action(primitive, heightmap, feasible)
@@ -157,7 +154,7 @@ class Agent:
         return {
             "format": WEIGHTS_FORMAT,
             "object_set": self.cfg.name,
-            "method": self.method,
+            "method": self.method.name,
             "entropy_gate": self.rule.entropy_gate,
             "action_prior": self.rule.action_prior,
             "entropy_threshold": self.rule.threshold,
@@ -186,9 +183,8 @@ class Agent:
                 raise UserError(f"{path}: weights are for {key}={data[key]}, settings of {cfg.name} say {expected}")
         agent = cls(
             cfg,
-            data["method"],
-            entropy_gate=data["entropy_gate"],
-            action_prior=data["action_prior"],
+            # The rule's switches (VPG's off); the stability reward, a training matter, is not recorded.
+            Method(data["method"], entropy_gate=data["entropy_gate"], action_prior=data["action_prior"]),
             threshold=data["entropy_threshold"],
             # Files from before the setting divided the prior's heights by max_height_m.
             prior_height_unit_m=data.get("prior_height_unit_m", data["max_height_m"]),

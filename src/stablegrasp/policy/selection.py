@@ -43,6 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stablegrasp.method import Method
 from stablegrasp.primitive import Primitive
 
 OCCUPIED_M = 0.002  # metres: AP's "s > 0" (see the module docstring)
@@ -59,15 +60,12 @@ class SelectionRule:
 
     @classmethod
     def for_method(
-        cls, method: str, threshold: float, max_height_m: float, *, entropy_gate: bool = True, action_prior: bool = True,
-        prior_height_unit_m: float = 1.0,
+        cls, method: Method, threshold: float, max_height_m: float, *, prior_height_unit_m: float = 1.0,
     ) -> "SelectionRule":
         """The rule of ``ours`` (with its ablation switches) or of ``vpg`` (neither gate nor prior)."""
-        if method == "vpg":
+        if method.name == "vpg":
             return cls(False, False, threshold, max_height_m, prior_height_unit_m)
-        if method == "ours":
-            return cls(entropy_gate, action_prior, threshold, max_height_m, prior_height_unit_m)
-        raise ValueError(f"unknown method {method!r}")
+        return cls(method.entropy_gate, method.action_prior, threshold, max_height_m, prior_height_unit_m)
 
 
 @dataclass(frozen=True)
