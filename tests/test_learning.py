@@ -209,10 +209,12 @@ def test_greedy_curve_points_and_stop_at_convergence(cfg, tmp_path):
     settings = TrainSettings(method=Method("ours"), steps=40, seed=2, eval_every=3, until_converged=True)
     t = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r), greedy_eval=greedy_eval)
     t.run(progress=False)
-    # Points at 3, 6, 9: three that agree end the run at step 9, not at the cap of 40.
-    assert [p["step"] for p in t.progress.curve] == [3, 6, 9] and t.progress.step == 9
+    # Phase 1 ends at 6 actions; points from before phase 2 do not count, so the agreeing points at
+    # 9, 12 and 15 end the run at step 15, not at the cap of 40.
+    assert t.progress.phase2_start_step == 6
+    assert [p["step"] for p in t.progress.curve] == [3, 6, 9, 12, 15] and t.progress.step == 15
     saved = json.loads((tmp_path / "greedy_curve.json").read_text())
-    assert saved["converged"] and [p["step"] for p in saved["points"]] == [3, 6, 9]
+    assert saved["converged"] and [p["step"] for p in saved["points"]] == [3, 6, 9, 12, 15]
     assert (tmp_path / "greedy_curve.png").stat().st_size > 0
     resumed = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r), greedy_eval=greedy_eval)
     resumed.restore()

@@ -42,7 +42,7 @@ Greedy curve (``eval_every`` > 0): every ``eval_every`` actions, and after the l
 evaluates the greedy policy as it stands on the same ``eval_episodes`` fixed scenes (a seed range no
 other run uses; the evaluator is the caller's, :func:`stablegrasp.evaluation.evaluate.greedy_curve_evaluator`)
 and records target and grasp success with their 95% intervals. ``until_converged`` ends the run once
-the last three points agree within their intervals (:func:`stablegrasp.learning.curves.intervals_agree`);
+the last three points after phase 2 began agree within their intervals (:func:`stablegrasp.learning.curves.intervals_agree`);
 ``steps`` is then the cap.
 
 Run directory: settings.json, actions.jsonl (one line per action), checkpoint.pt (atomic: at the
@@ -277,12 +277,19 @@ class Trainer:
 
     def converged(self) -> bool:
         """Whether the run asked to stop at convergence and its greedy curve has converged."""
-        return self.settings.until_converged and intervals_agree(self.progress.curve)
+        return self.settings.until_converged and self.curve_converged()
+
+    def curve_converged(self) -> bool:
+        """Whether the greedy curve's last points agree, counting only points after phase 2 began: in
+        phase 1 the push network has not trained, and a curve that agreed there would stop a run
+        before it ever trained in clutter."""
+        start = self.progress.phase2_start_step
+        return start is not None and intervals_agree([p for p in self.progress.curve if p["step"] > start])
 
     def _greedy_point(self) -> None:
         """Evaluate the greedy policy as it stands; keep and draw the point."""
         self.progress.curve.append({"step": self.progress.step, **self.greedy_eval(self.agent)})
-        write_json(self.out / "greedy_curve.json", {"points": self.progress.curve, "converged": intervals_agree(self.progress.curve),
+        write_json(self.out / "greedy_curve.json", {"points": self.progress.curve, "converged": self.curve_converged(),
                                                     "eval_every": self.settings.eval_every})
         plot_greedy_curve(self.progress.curve, self.out / "greedy_curve.png", title=self._title(),
                           phase2_start=self.progress.phase2_start_step)
