@@ -4,7 +4,7 @@
                           [--workers N] [--ray-address HOST:PORT]
 
 A benchmark directory holds one run directory per (set, variant), each trained with the same action
-budget and seed and evaluated greedily on the same evaluation seeds (disjoint from training seeds).
+budget (a cap, with ``--until-converged``) and seed and evaluated greedily on the same evaluation seeds (disjoint from training seeds).
 A variant is a :class:`~stablegrasp.method.Method`, named by :attr:`~stablegrasp.method.Method.variant`
 (:data:`stablegrasp.method.VARIANTS`):
 
@@ -262,8 +262,9 @@ def _write_table(results: dict[str, Any], path: Path) -> None:
         return " / ".join(str(counts.get(k, 0)) for k in GRASP_OUTCOMES)
 
     rows = [
-        f"Benchmark (stablegrasp {results['version']}): per set, every variant trained with the same number of "
-        "actions and seed, evaluated greedily on the same scenes (seeds 0..episodes-1, disjoint from training).",
+        f"Benchmark (stablegrasp {results['version']}): per set, every variant trained with the same seed and "
+        "action budget (a cap where a run stops at the convergence of its greedy curve), evaluated greedily "
+        "on the same scenes (seeds 0..episodes-1, disjoint from training).",
         "",
         "| set | method | training actions | target success [95% CI] | grasp success [95% CI] | episodes | mean actions "
         "| push ratio | drift mm | rotation deg | grasps: " + " / ".join(GRASP_OUTCOMES) + " "
