@@ -209,7 +209,8 @@ class ObjectSetConfig:
         for f in fields(self):
             value = getattr(self, f.name)
             if dataclasses.is_dataclass(value):
-                value.validate()
+                section: Any = value  # each section has validate(); is_dataclass's narrowing knows nothing of it
+                section.validate()
 
     def replace(self, **changes: Any) -> "ObjectSetConfig":
         """A copy with top-level fields or ``section.key`` paths changed, validated."""
@@ -336,7 +337,7 @@ def _build(cls: type, raw: Any, where: str) -> Any:
     for name, value in raw.items():
         kind = hints[name]
         key = f"{where}: {name}"
-        if dataclasses.is_dataclass(kind):
+        if isinstance(kind, type) and dataclasses.is_dataclass(kind):  # a section (hints are types)
             values[name] = _build(kind, value, f"{where}: {name}")
         else:
             values[name] = _coerce(kind, value, key)

@@ -10,7 +10,7 @@ run, unchanged) behind :class:`TargetGrasp`, which gives it an observation Gymna
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, SupportsFloat
 
 import gymnasium
 import numpy as np
@@ -61,7 +61,7 @@ class TargetGrasp(gymnasium.ObservationWrapper):
             seed = int(self.np_random.integers(2**31))
         return super().reset(seed=seed, options=options)
 
-    def step(self, action: Any) -> tuple[dict, float, bool, bool, dict]:
+    def step(self, action: Any) -> tuple[dict, SupportsFloat, bool, bool, dict]:
         obs, reward, terminated, truncated, info = super().step(action)
         del info["seconds"]
         return obs, reward, terminated, truncated, info

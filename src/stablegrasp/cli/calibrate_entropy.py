@@ -134,8 +134,9 @@ def _plot(alone: np.ndarray, clutter: np.ndarray, threshold: float, name: str, p
 
     fig, ax = plt.subplots(figsize=(6, 3.5), dpi=120)
     edges = np.linspace(min(alone.min(), clutter.min()), max(alone.max(), clutter.max()), 25)
-    ax.hist(alone, edges, alpha=0.6, label=f"target alone (n={len(alone)})")
-    ax.hist(clutter, edges, alpha=0.6, label=f"target in clutter (n={len(clutter)})")
+    # (matplotlib's stub types bins as a Sequence, not the array it takes: hence the ignores)
+    ax.hist(alone, edges, alpha=0.6, label=f"target alone (n={len(alone)})")  # type: ignore[arg-type]
+    ax.hist(clutter, edges, alpha=0.6, label=f"target in clutter (n={len(clutter)})")  # type: ignore[arg-type]
     ax.axvline(threshold, color="k", linestyle="--", label=f"proposed threshold {threshold:.3f}")
     ax.set_xlabel("heightmap entropy H (nats)")
     ax.set_ylabel("scenes")

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from stablegrasp.errors import UserError
 
@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     agent = load_agent(setup.weights, cfg, args.entropy_threshold)  # refuses a bad threshold before any work
     if args.cases:
         jobs = list(case_jobs(args.cases, args.mesh_dir, args.goals))
-        where = {"cases": [str(c) for c in args.cases]}
+        where: dict[str, list[Any]] = {"cases": [str(c) for c in args.cases]}
     else:
         try:
             seeds = evaluation_seeds(args.seed, args.episodes)

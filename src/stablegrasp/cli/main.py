@@ -11,6 +11,7 @@ import argparse
 import importlib
 import os
 import sys
+from typing import NoReturn
 
 from stablegrasp import __version__
 from stablegrasp.errors import UserError
@@ -20,7 +21,7 @@ COMMANDS = ("demo", "train", "evaluate", "benchmark", "bench", "scene", "calibra
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # argparse's own errors: one line, exit 2
+    def error(self, message: str) -> NoReturn:  # argparse's own errors: one line, exit 2
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 

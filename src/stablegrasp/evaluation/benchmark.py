@@ -29,6 +29,7 @@ be on a filesystem every node shares (local Ray workers run in this process's di
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -123,7 +124,10 @@ def run_benchmark(
     header = {"version": __version__, "steps": steps, "episodes": episodes, "seed": seed, **curve}
     tables = {cfg.name: _earlier_variants(out / cfg.name / "results.json", episodes, seed) for cfg in configs}
     jobs = [(cfg, variant) for cfg in configs for variant in variants]
-    job = partial(run_variant, out=out, steps=steps, episodes=episodes, seed=seed, make_env=make_env, **curve)
+    # Declared: mypy's own type of a partial with **curve would bind cfg and variant too.
+    job: partial[dict[str, Any]] = partial(run_variant, out=out, steps=steps, episodes=episodes, seed=seed,
+                                           make_env=make_env, **curve)
+    finished: Iterator[tuple[int, dict[str, Any]]]
     if workers == 0:
         finished = ((i, job(cfg, variant, progress=progress)) for i, (cfg, variant) in enumerate(jobs))
     else:
@@ -235,14 +239,14 @@ def _plot_set(name: str, out: Path, variants: list[Method]) -> None:
         ax.plot(x, y, label=variant.variant)
     save_success_plot(fig, ax, out / name / "learning_curves.png", f"target success (rolling {WINDOW} episodes)",
                       f"{name}: learning curves")
-    curves = {v.variant: out / name / v.variant / "greedy_curve.json" for v in variants}
-    curves = {variant: json.loads(path.read_text())["points"] for variant, path in curves.items() if path.is_file()}
+    paths = {v.variant: out / name / v.variant / "greedy_curve.json" for v in variants}
+    curves = {label: json.loads(path.read_text())["points"] for label, path in paths.items() if path.is_file()}
     if curves:
         fig, ax = success_axes()
-        for variant, points in curves.items():
-            x = [p["step"] for p in points]
-            ax.plot(x, [p["target_success"] for p in points], marker="o", label=variant)
-            ax.fill_between(x, [p["target_ci"][0] for p in points], [p["target_ci"][1] for p in points], alpha=0.2)
+        for label, points in curves.items():
+            steps = [p["step"] for p in points]
+            ax.plot(steps, [p["target_success"] for p in points], marker="o", label=label)
+            ax.fill_between(steps, [p["target_ci"][0] for p in points], [p["target_ci"][1] for p in points], alpha=0.2)
         save_success_plot(fig, ax, out / name / "greedy_curves.png", "greedy target success (95% interval)",
                           f"{name}: greedy evaluation during training")
 

@@ -25,8 +25,11 @@ def decision_maps(agent: Agent, heightmap: np.ndarray, action: Action) -> np.nda
     prior), Q for pushes; (N, N)."""
     d = action.decision
     push_q, grasp_q = agent.q_maps(heightmap, push=d.primitive != Primitive.GRASP)
-    maps = grasp_scores(grasp_q, heightmap, agent.rule) if d.primitive == Primitive.GRASP else push_q
-    return maps[d.rotation]
+    if d.primitive == Primitive.GRASP:
+        assert grasp_q is not None  # asked for (grasp=True)
+        return grasp_scores(grasp_q, heightmap, agent.rule)[d.rotation]
+    assert push_q is not None  # asked for (push=True)
+    return push_q[d.rotation]
 
 
 UNKNOWN_RGB = (128, 128, 128)  # heightmap cells the camera did not see (NaN)

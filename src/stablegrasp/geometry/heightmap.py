@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
 
@@ -277,6 +278,10 @@ def heightmap_changed(before: np.ndarray, after: np.ndarray, cfg: RewardConfig) 
     return int(moved.sum()) > cfg.change_min_pixels
 
 
+@overload
+def yaw_of_rotation(k: int, rotations: int) -> float: ...
+@overload
+def yaw_of_rotation(k: np.ndarray, rotations: int) -> np.ndarray: ...
 def yaw_of_rotation(k: int | np.ndarray, rotations: int) -> np.ndarray | float:
     """Gripper yaw (radians, about world z from +x) of rotation index k."""
     return 2.0 * np.pi * np.asarray(k) / rotations

@@ -57,7 +57,8 @@ def detect_board(
     corners, ids, _, _ = cv2.aruco.CharucoDetector(board).detectBoard(image)
     if ids is None or len(ids) < MIN_CORNERS:
         return None
-    object_points, image_points = board.matchImagePoints(corners, ids)
+    # (OpenCV's stub wants a sequence of corner arrays; a ChArUco board takes detectBoard's one array)
+    object_points, image_points = board.matchImagePoints(corners, ids)  # type: ignore[call-overload]
     ok, rvec, tvec = cv2.solvePnP(object_points, image_points, camera_matrix, distortion, flags=cv2.SOLVEPNP_IPPE)
     if not ok:
         return None

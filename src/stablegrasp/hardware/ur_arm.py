@@ -152,7 +152,8 @@ class URArm:
 
     def tcp_pose(self) -> np.ndarray:
         """world_T_tcp as measured."""
-        return self.world_T_base @ vector_to_pose(self._receive.getActualTCPPose())
+        world_T_tcp: np.ndarray = self.world_T_base @ vector_to_pose(self._receive.getActualTCPPose())
+        return world_T_tcp
 
     def flange_pose(self) -> np.ndarray:
         """world_T_flange as measured (the wrist camera hangs off this)."""
@@ -179,7 +180,8 @@ class URArm:
 
     def tcp_of(self, joints: np.ndarray) -> np.ndarray:
         """world_T_tcp (..., 4, 4) of joint configurations by the nominal kinematics."""
-        return self.world_T_base @ flange_poses(self.settings.model, joints) @ self.flange_T_tcp
+        world_T_tcp: np.ndarray = self.world_T_base @ flange_poses(self.settings.model, joints) @ self.flange_T_tcp
+        return world_T_tcp
 
     def check_joint_path(self, path: np.ndarray, start: np.ndarray | None = None) -> np.ndarray:
         """The path (K, 6) as float array, or :class:`MotionRefused` naming the first violation.

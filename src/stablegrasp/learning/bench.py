@@ -29,7 +29,10 @@ import statistics
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
+
+if TYPE_CHECKING:
+    from stablegrasp.learning.actors import ActorPool
 
 GOALS = {"actions_per_wall_s": 10.0, "reset_s": 0.05, "transport_share": 0.10, "actor_max_rss_mb": 1536.0}
 
@@ -93,7 +96,7 @@ def _bench_one(cfg, workers: int, steps: int, seed: int) -> dict[str, Any]:
         "episodes": trainer.progress.episode,
     }
     if workers:
-        transport = trainer.source.transport_s
+        transport = cast("ActorPool", trainer.source).transport_s  # workers: the Ray actors
         entry.update(transport_s=transport, actor_max_rss_mb=max(b["max_rss_mb"] for b in batches),
                      transport_share=transport / max(entry["sim_s"] + entry["forward_s"], 1e-9))
     return entry

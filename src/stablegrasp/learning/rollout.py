@@ -127,7 +127,11 @@ class Rollout:
         value = next_value(None if next_action is None else next_action.greedy.q_value, changed)
         label = float(reward) + self.cfg.learning.discount * value
         ended = terminated or truncated
-        self._state = None if ended else (next_heightmap, next_action)
+        if ended:
+            self._state = None
+        else:
+            assert next_action is not None  # not terminated: the label bootstraps, so it was chosen
+            self._state = (next_heightmap, next_action)
         return Transition(heightmap, action, float(reward), label, bool(terminated), bool(truncated), info,
                           self._phase, self._episode, self.index, seconds)
 

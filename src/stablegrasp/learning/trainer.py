@@ -288,7 +288,8 @@ class Trainer:
 
     def _greedy_point(self) -> None:
         """Evaluate the greedy policy as it stands; keep and draw the point."""
-        self.progress.curve.append({"step": self.progress.step, **self.greedy_eval(self.agent)})
+        # (greedy_eval is None only with eval_every 0, when no point is drawn: __init__ checks; hence the ignore)
+        self.progress.curve.append({"step": self.progress.step, **self.greedy_eval(self.agent)})  # type: ignore[misc]
         write_json(self.out / "greedy_curve.json", {"points": self.progress.curve, "converged": self.curve_converged(),
                                                     "eval_every": self.settings.eval_every})
         plot_greedy_curve(self.progress.curve, self.out / "greedy_curve.png", title=self._title(),

@@ -24,6 +24,7 @@ import numpy as np
 import trimesh
 
 from stablegrasp.perception.projection import project_to_plane
+from stablegrasp.world.objects.convex import concatenate
 from stablegrasp.world.objects.model import ObjectModel
 
 YAWS = 24  # yaws (a full turn) at which silhouettes are taken: 15 degrees apart
@@ -111,7 +112,7 @@ def _resting_rotations(model: ObjectModel, resting: str) -> list[tuple[np.ndarra
         return [(np.eye(3), 1.0)]
     key = hashlib.sha1(np.ascontiguousarray(_vertices(model), np.float64).tobytes()).hexdigest()
     if key not in _stable_cache:
-        parts = trimesh.util.concatenate([trimesh.Trimesh(p.vertices, p.faces) for p in model.collision])
+        parts = concatenate([trimesh.Trimesh(p.vertices, p.faces) for p in model.collision])
         transforms, probabilities = trimesh.poses.compute_stable_poses(parts.convex_hull, center_mass=parts.center_mass)
         keep = probabilities >= MIN_POSE_PROBABILITY
         if not keep.any():
@@ -138,7 +139,8 @@ def _pose(name: str, model: ObjectModel, rotation: np.ndarray, probability: floa
             outlines.append(project_to_plane(placed, camera, surface_z + height / 2.0))
         stats.append(silhouette_stats(outlines))
     mean = np.mean([s[0] for s in stats], axis=0)
-    return Pose(name, probability, height, *map(float, mean[:5]), bias=mean[5:7],
+    area, length, width, fill, hull_area = map(float, mean[:5])
+    return Pose(name, probability, height, area, length, width, fill, hull_area, bias=mean[5:7],
                 templates=np.concatenate([s[1][(s[1] % TEMPLATE_STRIDE == 0).all(axis=1)] for s in stats]),
                 template_sizes=np.array([int((s[1] % TEMPLATE_STRIDE == 0).all(axis=1).sum()) for s in stats]),
                 template_areas=np.array([len(s[1]) for s in stats]),

@@ -339,7 +339,8 @@ def _best_overlap(region: np.ndarray, pose: Pose) -> tuple[float, int]:
     return float(iou[k]), k
 
 
-def _image_pixels(cells: np.ndarray, grid: PlaneGrid, image_from_grid: np.ndarray, mask: np.ndarray) -> np.ndarray:
+def _image_pixels(cells: np.ndarray, grid: PlaneGrid, image_from_grid: np.ndarray,
+                  mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(rows, cols) of the image pixels of the group's mask that fall on these top-down cells."""
     v, u = np.nonzero(mask)
     grid_from_image = np.linalg.inv(image_from_grid)

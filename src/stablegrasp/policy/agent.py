@@ -134,8 +134,9 @@ class Agent:
             decision = best_pixel(primitive, push_q, grasp_q, heightmap, self.rule, excluded, feasible)
             return Action(decision, greedy, entropy, explored=True)
         k, row, col = self._random_action(primitive, heightmap, feasible)
-        q = (push_q if primitive == Primitive.PUSH else grasp_q)[k, row, col]
-        return Action(Decision(primitive, k, row, col, float(q)), greedy, entropy, explored=True)
+        q_maps = push_q if primitive == Primitive.PUSH else grasp_q
+        assert q_maps is not None  # the primitive explored is one whose Q maps were computed
+        return Action(Decision(primitive, k, row, col, float(q_maps[k, row, col])), greedy, entropy, explored=True)
 
     def _random_action(self, primitive: Primitive, heightmap: np.ndarray, feasible: np.ndarray | None) -> tuple[int, int, int]:
         """A uniformly random (k, row, col) of the primitive: feasible, and occupied for a grasp with the prior."""
@@ -144,7 +145,9 @@ class Agent:
             allowed = allowed & occupied_cells(heightmap)[None]
         candidates = np.argwhere(allowed)
         if not len(candidates):  # nothing occupied, or a mask that allows nothing: anywhere
-            return (int(self.rng.integers(self.rotations)), *(int(v) for v in self.rng.integers(heightmap.shape[0], size=2)))
+            k = int(self.rng.integers(self.rotations))
+            row, col = (int(v) for v in self.rng.integers(heightmap.shape[0], size=2))
+            return k, row, col
         k, row, col = (int(v) for v in candidates[self.rng.integers(len(candidates))])
         return k, row, col
 

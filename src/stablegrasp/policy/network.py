@@ -47,6 +47,7 @@ each network has 117,809 parameters (width 32), both together 235,618.
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import torch
 import torch.nn.functional as F
@@ -55,7 +56,8 @@ from torch import nn
 CHANNELS = 3  # normalised height, unknown, where the centre is
 DOWNSAMPLE = 8  # three stride-2 layers
 CENTRE_CHANNELS = ("proximity", "radius")
-PADDINGS = ("replicate", "zeros")  # of the convolutions; "zeros": weights of 0.4.0
+Padding = Literal["replicate", "zeros"]
+PADDINGS: tuple[Padding, ...] = ("replicate", "zeros")  # of the convolutions; "zeros": weights of 0.4.0
 PROXIMITY_SIGMA = 0.35  # of half the heightmap side: about 1 at the target, 0.02 at the box's edge
 
 
@@ -64,7 +66,7 @@ def canvas_size(pixels: int) -> int:
     return int(math.ceil(pixels * math.sqrt(2.0) / DOWNSAMPLE)) * DOWNSAMPLE
 
 
-def _conv(cin: int, cout: int, *, down: bool, padding: str) -> nn.Sequential:
+def _conv(cin: int, cout: int, *, down: bool, padding: Padding) -> nn.Sequential:
     if down:
         conv = nn.Conv2d(cin, cout, kernel_size=4, stride=2, padding=1, padding_mode=padding)
     else:
@@ -106,6 +108,8 @@ def _rotation_thetas(yaws: torch.Tensor, scale: float) -> torch.Tensor:
 class RotatedQ(nn.Module):
     """Wraps a :class:`QNetwork`: heightmap (N, N) + rotation indices -> Q maps (len(ks), N, N)."""
 
+    centre: torch.Tensor  # a buffer (register_buffer), which nn.Module's typing cannot see
+
     def __init__(self, pixels: int, rotations: int, max_height_m: float, width: int = 32,
                  centre_channel: str = "proximity", padding: str = "replicate") -> None:
         super().__init__()
@@ -116,8 +120,9 @@ class RotatedQ(nn.Module):
         self.rotations = rotations
         self.max_height_m = max_height_m
         self.canvas = canvas_size(pixels)
-        # channels_last runs these convolutions about 20% faster on the CPU (oneDNN).
-        self.net = QNetwork(width, padding).to(memory_format=torch.channels_last)
+        # channels_last runs these convolutions about 20% faster on the CPU (oneDNN). (torch's stub of
+        # Module.to lists no memory_format, which Module.to takes: hence the ignore.)
+        self.net = QNetwork(width, padding).to(memory_format=torch.channels_last)  # type: ignore[call-overload]
         # Distance from the centre on the canvas, in units of half the heightmap side.
         coords = (torch.arange(self.canvas, dtype=torch.float32) + 0.5 - self.canvas / 2.0) / (pixels / 2.0)
         radius = torch.sqrt(coords[None, :] ** 2 + coords[:, None] ** 2)

@@ -138,7 +138,8 @@ def choose_primitive(
     if rule.entropy_gate:
         return gated_primitive(entropy, rule, heightmap, feasible)
     push_max = float(restrict(push_q, Primitive.PUSH, feasible).max())
-    return Primitive.PUSH if push_max > float(restrict(grasp_q, Primitive.GRASP, feasible).max()) else Primitive.GRASP
+    # grasp_q is None only with the gate, which returned above: hence the ignore.
+    return Primitive.PUSH if push_max > float(restrict(grasp_q, Primitive.GRASP, feasible).max()) else Primitive.GRASP  # type: ignore[arg-type]
 
 
 def _without(scores: np.ndarray, primitive: Primitive, excluded: Sequence[Decision]) -> np.ndarray:
@@ -163,9 +164,10 @@ def best_pixel(primitive: Primitive, push_q: np.ndarray | None, grasp_q: np.ndar
             raise ValueError("a push needs push Q maps")
         k, row, col = _argmax(_without(restrict(push_q, Primitive.PUSH, feasible), Primitive.PUSH, excluded))
         return Decision(Primitive.PUSH, k, row, col, float(push_q[k, row, col]))
-    scores = restrict(grasp_scores(grasp_q, heightmap, rule), Primitive.GRASP, feasible)
+    # A grasp is chosen only where its Q maps were computed (grasp_q not None): hence the ignores.
+    scores = restrict(grasp_scores(grasp_q, heightmap, rule), Primitive.GRASP, feasible)  # type: ignore[arg-type]
     k, row, col = _argmax(_without(scores, Primitive.GRASP, excluded))
-    return Decision(Primitive.GRASP, k, row, col, float(grasp_q[k, row, col]))
+    return Decision(Primitive.GRASP, k, row, col, float(grasp_q[k, row, col]))  # type: ignore[index]
 
 
 def select(

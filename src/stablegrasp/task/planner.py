@@ -59,8 +59,12 @@ class GraspResult(PrimitiveResult):
 class Workcell(Protocol):
     """What the task planner needs of a cell, simulated or real."""
 
-    surface_z: float
-    surface_bounds: SurfaceBounds | None  # the work surface's extent where fixtures bound it (a bin)
+    @property
+    def surface_z(self) -> float: ...
+
+    @property
+    def surface_bounds(self) -> SurfaceBounds | None:
+        """The work surface's extent where fixtures bound it (a bin)."""
 
     def look(self) -> list[Detection]:
         """Objects on the work surface seen by the side camera now."""
@@ -250,6 +254,7 @@ class TaskPlanner:
         if self.on_decision:
             self.on_decision(self.steps, heightmap, grid, action, pose)
         holding = False
+        result: PrimitiveResult
         if d.primitive == Primitive.GRASP:
             result = self.cell.grasp(*pose)
             holding = result.holding

@@ -23,6 +23,8 @@ that falls between two frames), and simulated from there at ``FINGER_SPEED_RAD_S
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import mujoco
 import numpy as np
 import ur_analytic_ik
@@ -113,7 +115,8 @@ class Kinematics:
         if not ok.any():
             return None
         cost = np.where(ok, np.sum((q - q_near) ** 2, axis=1), np.inf)
-        return q[int(np.argmin(cost))]
+        nearest: np.ndarray = q[int(np.argmin(cost))]
+        return nearest
 
     def _refine(self, q: np.ndarray, world_T_tcp: np.ndarray) -> np.ndarray | None:
         """Gauss-Newton on the model's own kinematics; the analytic seed is within about 1 mm."""
@@ -290,9 +293,10 @@ class SimArm:
         self._simulate(int(round(seconds / TIMESTEP_S)))
 
     def joints(self) -> np.ndarray:
-        return self.data.qpos[self.index.arm_qpos].copy()
+        q: np.ndarray = self.data.qpos[self.index.arm_qpos].copy()
+        return q
 
-    def check_linear(self, poses: list[np.ndarray]) -> str | None:
+    def check_linear(self, poses: Sequence[np.ndarray]) -> str | None:
         """Why the chain of straight tool motions from here through these poses can't run, or None."""
         for pose in poses:  # the cheap, clear reasons first
             if reason := workspace_reason(pose):
@@ -319,13 +323,15 @@ class SimArm:
         """Straight joint-space path from here, dense enough for collision checks."""
         q0 = self.joints()
         n = max(1, int(np.ceil(np.max(np.abs(q_target - q0)) / LINEAR_STEP_RAD)))
-        return q0 + np.linspace(0.0, 1.0, n + 1)[:, None] * (q_target - q0)
+        path: np.ndarray = q0 + np.linspace(0.0, 1.0, n + 1)[:, None] * (q_target - q0)
+        return path
 
     def gripper_opening_m(self) -> float:
         """Distance between the inner faces of the finger pads."""
         right, left = self.index.pad_geoms[0], self.index.pad_geoms[2]
         centre_gap = float(np.linalg.norm(self.data.geom_xpos[right] - self.data.geom_xpos[left]))
-        return max(0.0, centre_gap - 2 * self.model.geom_size[right][1])
+        pad_half_thickness: float = self.model.geom_size[right][1]
+        return max(0.0, centre_gap - 2 * pad_half_thickness)
 
     def teleport(self, q: np.ndarray) -> None:
         """Put the arm at q at rest, with no time passing (free-space moves only)."""

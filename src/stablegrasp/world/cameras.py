@@ -110,7 +110,8 @@ class SideCamera:
             renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
             self._renderers[key] = renderer
         renderer.update_scene(self.data, camera=self.index.side_camera)
-        return renderer.render().copy()
+        image: np.ndarray = renderer.render().copy()
+        return image
 
     def close(self) -> None:
         for renderer in self._renderers.values():

@@ -109,10 +109,12 @@ class GraspEnv(gym.Env):
             sim = SimCell(cfg)
         self.sim = sim
         if scenes is None:
-            from stablegrasp.world.scenes import make_scene as scenes
+            from stablegrasp.world.scenes import make_scene
+
+            scenes = make_scene
         self.scenes = scenes
         n, r = cfg.heightmap.pixels, cfg.learning.rotations
-        self.observation_space = gym.spaces.Dict(
+        self.observation_space: gym.spaces.Dict = gym.spaces.Dict(
             {"heightmap": gym.spaces.Box(0.0, np.inf, shape=(n, n), dtype=np.float32)}
         )
         self.action_space = gym.spaces.MultiDiscrete([2, r, n, n])
@@ -121,7 +123,7 @@ class GraspEnv(gym.Env):
         self._grid = HeightmapGrid(cfg.heightmap, (0.0, 0.0))
         self._actions = 0
         self.target_id = -1
-        self.scene = None
+        self.scene: Scene | None = None
 
     # -- observation ---------------------------------------------------------------------------------
 

@@ -34,6 +34,7 @@ import statistics
 import sys
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -285,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.trials < 1 or args.clutter < 0:
             raise UserError("--trials must be >= 1 and --clutter >= 0")
-        results = {}
+        results: dict[str, Any] = {}
         for objects in args.objects:
             cfg = load_config(objects)
             reports = run_check(cfg, args.trials, args.classes, args.seed, pushes=not args.no_push)

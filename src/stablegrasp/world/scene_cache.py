@@ -159,12 +159,13 @@ class SceneCache:
             return
         described, arrays = _pack_scene(scene)
         header = {"format": FORMAT, "key": fields, "mjb_size": model_bytes.nbytes,
-                  "mjb_crc32": zlib.crc32(model_bytes), "scene": described}
+                  "mjb_crc32": zlib.crc32(model_bytes.data), "scene": described}
         arrays["header"] = np.frombuffer(json.dumps(header).encode(), np.uint8)
         arrays["state"] = sim.settled_state()
         # The model first: a reader finds an entry through its npz, which then names a whole mjb.
         atomic_write(self.path(key, "mjb"), lambda f: f.write(model_bytes.data))
-        atomic_write(self.path(key, "npz"), lambda f: np.savez(f, **arrays))
+        # (mypy matches a **dict against savez's allow_pickle: bool too: hence the ignore)
+        atomic_write(self.path(key, "npz"), lambda f: np.savez(f, **arrays))  # type: ignore[arg-type]
         self._evict(keep=key)
 
     def _evict(self, keep: str) -> None:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import shapely
@@ -30,6 +31,7 @@ from stablegrasp.config import OBJECT_SETS, ObjectSetConfig
 from stablegrasp.errors import UserError
 from stablegrasp.world import cell
 from stablegrasp.world.objects.blocks import DEFAULT_MESH_DIR, VPG_COLOURS, block_models
+from stablegrasp.world.objects.convex import concatenate
 from stablegrasp.world.objects.model import ObjectModel, Placement, Scene, per_shape
 from stablegrasp.world.objects.suspension import suspension_models
 from stablegrasp.world.objects.teeth import teeth_models
@@ -85,7 +87,7 @@ def make_scene(cfg: ObjectSetConfig, seed: int, phase: str = "clutter", mesh_dir
 
     floor = cell.surface_z(cfg)  # the table top, or the bin's floor
     placed: list[_Footprint] = []
-    placements = []
+    placements: list[Placement] = []
     for i, model in enumerate(models):
         rotation = _orientation(model, ORIENTATION[cfg.name], rng)
         shape = _Footprint.of(model, rotation)
@@ -144,7 +146,8 @@ class _Footprint:
     @classmethod
     def of(cls, model: ObjectModel, rotation: Rotation) -> "_Footprint":
         points = rotation.apply(np.concatenate([p.vertices for p in model.collision]))
-        return cls(shapely.MultiPoint(points[:, :2]).convex_hull, float(points[:, 2].min()), float(points[:, 2].max()))
+        outline = cast(shapely.Polygon, shapely.MultiPoint(points[:, :2]).convex_hull)  # a solid's: a polygon
+        return cls(outline, float(points[:, 2].min()), float(points[:, 2].max()))
 
     def moved(self, xy: np.ndarray, z: float) -> "_Footprint":
         return _Footprint(affinity.translate(self.polygon, xy[0], xy[1]), self.zmin + z, self.zmax + z)
@@ -179,7 +182,7 @@ def _orientation(model: ObjectModel, how: str, rng: np.random.Generator) -> Rota
 @per_shape
 def _stable_poses(model: ObjectModel) -> tuple[np.ndarray, np.ndarray]:
     """trimesh's resting poses of the model's hull and their probabilities (0.1 s a block)."""
-    parts = trimesh.util.concatenate([trimesh.Trimesh(p.vertices, p.faces) for p in model.collision])
+    parts = concatenate([trimesh.Trimesh(p.vertices, p.faces) for p in model.collision])
     return trimesh.poses.compute_stable_poses(parts.convex_hull, center_mass=parts.center_mass)
 
 

@@ -11,6 +11,7 @@ holding an object puts that object into the drop zone (``remove_object``) before
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import mujoco
@@ -23,7 +24,7 @@ from stablegrasp.interfaces import ObjectState
 from stablegrasp.world import cell, primitives
 from stablegrasp.world.arm import SimArm
 from stablegrasp.world.cameras import COLLISION_GROUP, SideCamera, WristDepthCamera
-from stablegrasp.world.objects.model import Scene
+from stablegrasp.world.objects.model import Placement, Scene
 
 LIFTED_FRACTION = 0.5  # an object counts as lifted when it rose by this fraction of the lift height
 # What a loaded scene's data starts from (load_scene, settled_state): everything mj_step reads (time,
@@ -95,7 +96,7 @@ class SimCell:
             data.qvel[:] = 0.0
         return _settled_state(model, data)
 
-    def _build(self, placements, model: mujoco.MjModel, index: cell.CellIndex) -> None:
+    def _build(self, placements: Sequence[Placement], model: mujoco.MjModel, index: cell.CellIndex) -> None:
         """The cell of this compiled model with the arm at home."""
         if self._side is not None:
             self._side.close()
@@ -115,7 +116,8 @@ class SimCell:
 
     def _camera_to_tcp(self) -> np.ndarray:
         world_T_tcp = self.arm.state().tcp_pose
-        return np.linalg.inv(self.camera.pose()) @ world_T_tcp
+        camera_T_tcp: np.ndarray = np.linalg.inv(self.camera.pose()) @ world_T_tcp
+        return camera_T_tcp
 
     # ---- ground truth
     def objects(self) -> list[ObjectState]:
@@ -194,11 +196,13 @@ class SimCell:
 
     def render_side(self, width: int = cell.SIDE_CAMERA_SIZE[0], height: int = cell.SIDE_CAMERA_SIZE[1]) -> np.ndarray:
         """The side camera's RGB image (H, W, 3) uint8."""
+        assert self._side is not None  # made by _build, which __init__ calls
         return self._side.render(width, height)
 
     @property
     def side_camera(self) -> tuple[Intrinsics, np.ndarray]:
         """(intrinsics at the default 640x480, world_T_camera in OpenCV axes)."""
+        assert self._side is not None  # made by _build, which __init__ calls
         return self._side.intrinsics(), self._side.pose()
 
     # ---- primitives

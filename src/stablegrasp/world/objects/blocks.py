@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 from importlib import resources
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import trimesh
@@ -54,7 +55,8 @@ def block_model(path: Path, frames: dict[str, np.ndarray]) -> ObjectModel:
     if path.stem not in frames:
         raise UserError(f"frames.json has no frame for mesh {path.name}")
     try:
-        mesh = trimesh.load(path, force="mesh", process=False)
+        # force="mesh": one mesh, unless the file holds none (points only, say), which the checks below refuse
+        mesh = cast(trimesh.Trimesh, trimesh.load(path, force="mesh", process=False))
     except Exception as exc:  # trimesh raises many types for unreadable files
         raise UserError(f"cannot read mesh {path}: {type(exc).__name__}") from None
     vertices = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))))

@@ -11,7 +11,9 @@ from __future__ import annotations
 import hashlib
 import os
 from dataclasses import asdict, dataclass
+from collections.abc import Sequence
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import trimesh
@@ -77,6 +79,11 @@ def hull(points: np.ndarray) -> trimesh.Trimesh:
     return trimesh.convex.convex_hull(np.asarray(points, dtype=float))
 
 
+def concatenate(meshes: Sequence[trimesh.Trimesh]) -> trimesh.Trimesh:
+    """``trimesh.util.concatenate(meshes)``: one mesh of them all (trimesh's annotation says any Geometry)."""
+    return cast(trimesh.Trimesh, trimesh.util.concatenate(meshes))
+
+
 def to_mesh(mesh: trimesh.Trimesh) -> Mesh:
     return Mesh(vertices=np.asarray(mesh.vertices, dtype=float), faces=np.asarray(mesh.faces, dtype=np.int32))
 
@@ -94,7 +101,7 @@ def build_model(
     ``origin`` defaults to the centre of mass of the parts (uniform density), as ``model.py`` asks.
     """
     if origin is None:
-        origin = trimesh.util.concatenate(parts).center_mass
+        origin = concatenate(parts).center_mass
     shift = -np.asarray(origin, dtype=float)
     moved = [p.copy().apply_translation(shift) for p in parts]
     return ObjectModel(

@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 import trimesh
 
+from stablegrasp.world.objects.convex import concatenate
 from stablegrasp.world.objects.model import Mesh, ObjectModel, Placement, per_shape
 
 VISUAL_GROUP = 2
@@ -100,7 +101,7 @@ def add_table(spec: mujoco.MjSpec, half_size_m: tuple[float, float] = (0.5, 0.5)
 def mass_properties(model: ObjectModel) -> tuple[np.ndarray, np.ndarray]:
     """Centre of mass (3,) and inertia about it (3, 3), object frame, for the model's mass spread
     uniformly over its convex parts (kg m^2); remembered per shape (the hulls cost 0.1 s a model)."""
-    hulls = trimesh.util.concatenate([trimesh.Trimesh(p.vertices, p.faces).convex_hull for p in model.collision])
+    hulls = concatenate([trimesh.Trimesh(p.vertices, p.faces).convex_hull for p in model.collision])
     hulls.density = model.mass_kg / hulls.volume
     return np.asarray(hulls.center_mass), np.asarray(hulls.moment_inertia)
 

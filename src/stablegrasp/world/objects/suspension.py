@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from stablegrasp.world.objects.convex import build_model, hull, parts_volume
+from stablegrasp.world.objects.convex import build_model, concatenate, hull, parts_volume
 from stablegrasp.world.objects.model import ObjectModel
 
 STEEL_KG_M3 = 7850.0
@@ -86,7 +86,7 @@ def shaft() -> ObjectModel:
     parts = [m.apply_transform(lay) for m in (rod, thread)]
     lift = -parts[0].vertices[:, 2].min()
     parts = [m.apply_translation([-SHAFT_LENGTH / 2, 0, lift]) for m in parts]
-    visual = trimesh.util.concatenate(parts)
+    visual = concatenate(parts)
     return build_model("shaft", visual, parts, SHAFT_RGBA, STEEL_KG_M3 * parts_volume(parts))
 
 

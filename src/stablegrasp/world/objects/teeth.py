@@ -10,19 +10,33 @@ up, roots down, origin at the centre of mass; a scene drops them in random orien
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TypedDict
+
 import numpy as np
 import trimesh
 
-from stablegrasp.world.objects.convex import build_model, hull, parts_volume
+from stablegrasp.world.objects.convex import build_model, concatenate, hull, parts_volume
 from stablegrasp.world.objects.model import ObjectModel
 
 TOOTH_KG_M3 = 2000.0
 KINDS = ("molar", "premolar", "incisor")
 RGBA = (0.93, 0.90, 0.80, 1.0)  # ivory
 
+
+
+class _Shape(TypedDict):
+    width: float
+    thickness: float
+    crown: float
+    root: float
+    roots: int
+    cusps: list[tuple[float, float]]
+
+
 # Average dimensions, metres: crown width (mesio-distal), thickness (bucco-lingual), crown height,
 # root length, number of roots, cusps as (x, y) offsets in units of the crown's half sizes.
-_BASE = {
+_BASE: dict[str, _Shape] = {
     "molar": dict(width=0.0105, thickness=0.0105, crown=0.0065, root=0.0110, roots=3,
                   cusps=[(-0.45, -0.45), (0.45, -0.45), (-0.45, 0.45), (0.45, 0.45)]),
     "premolar": dict(width=0.0075, thickness=0.0090, crown=0.0075, root=0.0125, roots=1,
@@ -54,7 +68,7 @@ def tooth(kind: str, rng: np.random.Generator) -> ObjectModel:
     squareness = 4.0 if kind == "molar" else 2.6
     parts = [hull(np.concatenate([_superellipse(hw * sx, ht * sy, squareness, z) for z, sx, sy in outlines]))]
 
-    cusp_r = np.array([0.45 * hw, 0.45 * ht, 0.30 * crown]) if base["cusps"] else None
+    cusp_r = np.array([0.45 * hw, 0.45 * ht, 0.30 * crown])  # radii of the cusps, if the kind has any
     for cx, cy in base["cusps"]:
         height = rng.uniform(0.8, 1.2)
         centre = [cx * hw, cy * ht, 0.75 * crown + 0.05 * crown * (height - 1)]
@@ -74,11 +88,12 @@ def tooth(kind: str, rng: np.random.Generator) -> ObjectModel:
         ring_apex = _superellipse(0.25 * top_half[0], 0.25 * top_half[1], 2.0, -root, apex)
         parts.append(hull(np.concatenate([ring_top, ring_apex])))
 
-    visual = trimesh.util.concatenate(parts)
+    visual = concatenate(parts)
     return build_model(kind, visual, parts, RGBA, TOOTH_KG_M3 * parts_volume(parts))
 
 
-def _superellipse(a: float, b: float, exponent: float, z: float, centre: np.ndarray = (0.0, 0.0), n: int = 20) -> np.ndarray:
+def _superellipse(a: float, b: float, exponent: float, z: float, centre: tuple[float, float] | np.ndarray = (0.0, 0.0),
+                  n: int = 20) -> np.ndarray:
     """(n, 3) points of |x/a|^e + |y/b|^e = 1 at height z: e = 2 an ellipse, larger a rounded box."""
     t = np.linspace(0, 2 * np.pi, n, endpoint=False)
     c, s = np.cos(t), np.sin(t)
@@ -87,6 +102,6 @@ def _superellipse(a: float, b: float, exponent: float, z: float, centre: np.ndar
     return np.c_[x, y, np.full(n, z)]
 
 
-def _ellipsoid(centre: np.ndarray, radii: np.ndarray) -> trimesh.Trimesh:
+def _ellipsoid(centre: Sequence[float], radii: np.ndarray) -> trimesh.Trimesh:
     sphere = trimesh.creation.icosphere(subdivisions=1)
     return hull(sphere.vertices * radii + centre)

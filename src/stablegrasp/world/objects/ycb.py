@@ -15,6 +15,7 @@ import sys
 import time
 from importlib import resources
 from pathlib import Path
+from typing import cast
 
 import trimesh
 from tqdm import tqdm
@@ -68,7 +69,7 @@ def _model(name: str, source_dir: Path, cache_dir: Path) -> ObjectModel:
     path = source_dir / f"{name}.stl"
     if not path.is_file():
         raise UserError(f"YCB mesh not found: {path}")
-    mesh = trimesh.load(path, force="mesh")
+    mesh = cast(trimesh.Trimesh, trimesh.load(path, force="mesh"))  # force="mesh": one mesh
     visual = mesh.simplify_quadric_decimation(face_count=VISUAL_FACES)
     parts = decompose(visual, COACD, cache_dir)
     mass, rgba = OBJECTS[name]
