@@ -1,6 +1,6 @@
 """Hostile input, property-based (Hypothesis): every input is accepted or refused with one line.
 
-Readers (settings, ``--set``, case and goals files, block meshes, cell configs) must return or raise
+Readers (settings, ``--set``, case and goals files, block meshes, cell configs, recordings) must return or raise
 :class:`UserError` with a one-line message, never another exception. The command line must answer a
 bad value with exit code 2 and one line on stderr before any work starts (a command that is still
 running after ``WORK_STARTED_S`` has taken a bad value for a good one).
@@ -16,6 +16,7 @@ import io
 import json
 import math
 import os
+import shutil
 import signal
 from pathlib import Path
 
@@ -28,7 +29,9 @@ from hypothesis import strategies as st
 from stablegrasp.cli.main import main
 from stablegrasp.config import OBJECT_SETS, ObjectSetConfig, config_to_dict, load_config
 from stablegrasp.errors import UserError
+from stablegrasp.geometry.heightmap import Intrinsics
 from stablegrasp.hardware.cell_config import CellConfig, load_cell_config
+from stablegrasp.recording import INDEX, Header, RecordingWriter, read_recording
 from stablegrasp.world.objects.blocks import block_model
 from stablegrasp.world.objects.vpg_cases import read_case, read_goals
 
@@ -193,6 +196,52 @@ def test_any_bytes_as_cell_config_are_refused_in_one_line(folder, content):
     _refused_in_one_line(lambda: load_cell_config(file))
 
 
+@pytest.fixture(scope="module")
+def recording(folder) -> Path:
+    """A good recording of two frames (a camera 0.45 m above the table, looking down), one with colour."""
+    pose = np.array([[1.0, 0, 0, 0], [0, -1, 0, 0], [0, 0, -1, 0.45], [0, 0, 0, 1]])
+    writer = RecordingWriter(folder / "recording", Header("suspension", Intrinsics(32, 24, 40.0, 40.0, 15.5, 11.5), 0.0, None))
+    writer.add(np.full((24, 32), 0.45, np.float32), pose, target_xy=(0.0, 0.0), rgb=np.zeros((24, 32, 3), np.uint8))
+    writer.add(np.full((24, 32), 0.44, np.float32), pose)
+    return folder / "recording"
+
+
+def _load_all(path: Path) -> None:
+    rec = read_recording(path)
+    for frame in rec.frames:
+        rec.depth_m(frame)
+        rec.rgb(frame)
+
+
+@fuzz
+@given(data=st.data(),
+       content=st.one_of(st.none(), st.binary(max_size=200), st.text(max_size=200)),
+       damage=st.sampled_from([None, "remove", "truncate", "garbage"]),
+       victim=st.sampled_from(["frame_0000_depth.npy", "frame_0000_rgb.png", "frame_0001_depth.npy"]))
+def test_recordings_load_or_are_refused_in_one_line(folder, recording, data, content, damage, victim):
+    work = folder / "recording_fuzz"
+    shutil.rmtree(work, ignore_errors=True)
+    shutil.copytree(recording, work)
+    raw = json.loads((work / INDEX).read_text())
+    paths = (_schema(raw) + [("frames", i, key) for i, f in enumerate(raw["frames"]) for key in f]
+             + [("frames", 0, "world_T_camera", r, c) for r in range(4) for c in range(4)])
+    for path, value in data.draw(st.lists(st.tuples(st.sampled_from(paths), yaml_values), max_size=3), label="changes"):
+        target = raw
+        with contextlib.suppress(TypeError, KeyError, IndexError):  # an earlier change replaced the path's parent
+            for key in path[:-1]:
+                target = target[key]
+            target[path[-1]] = value
+    _write(work, INDEX, json.dumps(raw, allow_nan=True) if content is None else content)
+    file = work / victim
+    if damage == "remove":
+        file.unlink()
+    elif damage == "truncate":
+        file.write_bytes(file.read_bytes()[:60])
+    elif damage == "garbage":
+        file.write_bytes(bytes(range(256)) * 3)
+    _refused_in_one_line(lambda: _load_all(work))
+
+
 # -- the command line ------------------------------------------------------------------------------
 
 def _files(folder: Path) -> dict[str, Path]:
@@ -236,10 +285,13 @@ def _bad_values(files: dict[str, Path]) -> dict[str, list[list[str]]]:
         "--config": [[missing], [str(files["binary"])], [str(files["empty"])], [str(files["cell_nan"])]],
         "--target-xy": [["nan", "inf"], ["100", "-100"]],
         "--method": [["bogus"]],
+        "--seeds": [["-1"], ["abc"], ["3-1"], [""], ["0-99999"], ["9" * 30]],
+        "--frames": ints,
+        "--replay": [[missing], [str(files["binary"])], [str(files["regular"])], [str(files["dir"])]],
     }
 
 
-def _commands(folder: Path) -> dict[str, list[str]]:
+def _commands(folder: Path, recording: Path) -> dict[str, list[str]]:
     """A runnable command line per sub-command: the bad value is added to it."""
     return {
         "demo": ["demo", "--objects", "teeth", "--out", str(folder / "demo"), "--no-gif"],
@@ -251,6 +303,9 @@ def _commands(folder: Path) -> dict[str, list[str]]:
         "calibrate-entropy": ["calibrate-entropy", "--objects", "teeth", "--scenes", "1"],
         "real calibrate": ["real", "calibrate", "--config", str(EXAMPLE)],
         "real run": ["real", "run", "--dry-run", "--config", str(EXAMPLE), "--target-xy", "0", "0"],
+        "record": ["record", "--objects", "teeth", "--seeds", "0", "--out", str(folder / "rec")],
+        "real record": ["real", "record", "--config", str(EXAMPLE), "--out", str(folder / "realrec")],
+        "real run --replay": ["real", "run", "--replay", str(recording), "--out", str(folder / "replay")],
     }
 
 
@@ -264,9 +319,9 @@ def _options(command: list[str]) -> set[str]:
 
 
 @pytest.fixture(scope="module")
-def cli_cases(folder):
+def cli_cases(folder, recording):
     files = _files(folder)
-    bad, commands = _bad_values(files), _commands(folder)
+    bad, commands = _bad_values(files), _commands(folder, recording)
     cases = []
     for name, argv in commands.items():
         accepted = _options(argv)

@@ -17,7 +17,7 @@ from stablegrasp import __version__
 from stablegrasp.errors import UserError
 
 # Modules in this folder, each adding one sub-command (or a group of them, like `real`).
-COMMANDS = ("demo", "train", "evaluate", "benchmark", "bench", "scene", "calibrate_entropy", "real")
+COMMANDS = ("demo", "train", "evaluate", "benchmark", "bench", "scene", "record", "calibrate_entropy", "real")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,18 +1,25 @@
-"""`stablegrasp real {check,calibrate,run}`: the pipeline on a real UR + Robotiq 2F-85 + RealSense cell.
+"""`stablegrasp real {check,calibrate,record,run}`: the pipeline on a real UR + Robotiq 2F-85 + RealSense cell.
 
     stablegrasp real check     --config cell.yaml [--camera-only] [--out DIR]
     stablegrasp real calibrate --config cell.yaml [--recorded VIEWS_YAML] [--method M] [--out DIR]
+    stablegrasp real record    --config cell.yaml --out DIR [--frames N] [--target-xy X Y]
     stablegrasp real run       --config cell.yaml [--dry-run] [--target CLASS | --target-xy X Y]
                                [--policy pretrained|RUN_DIR|FILE] [--method ours|vpg] [--out DIR]
+    stablegrasp real run       --replay DIR [--target-xy X Y] [--policy ...] [--method ...] [--out DIR]
 
 A device that cannot be reached, a safety stop or a refused motion ends the command with one line on
-stderr and exit code 2. See docs/real-cell.md.
+stderr and exit code 2. ``run --replay`` reads a recording (:mod:`stablegrasp.recording`) instead of
+the cell and opens no device, so it takes no ``--config``: the recording carries the object set, the
+camera and the work surface. See docs/real-cell.md.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, NoReturn
 
 import cv2
 import numpy as np
@@ -20,6 +27,11 @@ import numpy as np
 from stablegrasp.errors import UserError
 from stablegrasp.hardware.cell_config import CellConfig
 from stablegrasp.storage import write_json
+
+if TYPE_CHECKING:  # imported where used: `stablegrasp real check` should not wait for torch
+    from stablegrasp.config import ObjectSetConfig
+    from stablegrasp.geometry.heightmap import HeightmapGrid, Intrinsics, SurfaceBounds
+    from stablegrasp.recording import Frame, Recording
 
 # Camera pose when capturing: OpenCV axes with the optical axis straight down, image x along world x.
 _LOOK_DOWN = np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]])
@@ -39,18 +51,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     calibrate.add_argument("--method", default="auto", help="auto (best residual) or tsai|park|horaud|andreff|daniilidis")
     calibrate.set_defaults(func=run_calibrate)
 
-    demo = actions.add_parser("run", help="the grasping pipeline on the real cell")
+    record = actions.add_parser("record", help="record wrist camera frames (depth, colour, pose) for replay")
+    record.add_argument("--frames", type=int, default=1, help=f"how many frames (1..{MAX_FRAMES}, default 1)")
+    record.add_argument("--target-xy", nargs=2, type=float, metavar=("X", "Y"), help="target centre, world metres")
+    record.set_defaults(func=run_record)
+
+    demo = actions.add_parser("run", help="the grasping pipeline on the real cell, or on a recording")
     demo.add_argument("--dry-run", action="store_true", help="plan, check and print every motion, never move the arm")
+    demo.add_argument("--replay", type=Path, metavar="DIR",
+                      help="decide on each frame of a recording instead of the cell: no device, no --config")
     target = demo.add_mutually_exclusive_group()
     target.add_argument("--target", metavar="CLASS", help="target class, found by perception")
-    target.add_argument("--target-xy", nargs=2, type=float, metavar=("X", "Y"), help="target centre, world metres")
+    target.add_argument("--target-xy", nargs=2, type=float, metavar=("X", "Y"),
+                        help="target centre, world metres (with --replay: instead of each frame's own)")
     demo.add_argument("--policy", default="pretrained", help="pretrained, a run directory or a weights file")
     demo.add_argument("--method", default="ours", choices=("ours", "vpg"))
     demo.set_defaults(func=run_demo)
 
+    for p in (check, calibrate, record, demo):
+        # run takes --config or --replay (checked in run_demo: argparse cannot say "one of, unless")
+        p.add_argument("--config", required=p is not demo, type=Path, help="the cell's settings (cell.yaml)")
     for p in (check, calibrate, demo):
-        p.add_argument("--config", required=True, type=Path, help="the cell's settings (cell.yaml)")
         p.add_argument("--out", type=Path, default=Path("real_out"), help="folder for images and reports")
+    record.add_argument("--out", type=Path, required=True, help="new folder for the recording")
 
 
 def _hardware_errors_are_user_errors(func):
@@ -77,18 +100,26 @@ def _heightmap_png(path: Path, heightmap: np.ndarray, max_height_m: float) -> No
     save_png(path, image)
 
 
-def _heightmap(depth: np.ndarray, camera, grid, cfg: CellConfig, min_range_m: float | None = None) -> np.ndarray:
-    """The heightmap of a depth image the camera took where it is now, over the cell's work surface;
-    a UserError for depth that is not in metres or holds nothing. ``min_range_m``, for a camera
-    looking straight down: nothing lies higher than its height less this, so only the pixels that
-    can see the box's column are back-projected."""
+def _heightmap(depth: np.ndarray, intrinsics: Intrinsics, world_T_camera: np.ndarray, grid: HeightmapGrid,
+               surface_z_m: float, bounds: SurfaceBounds | None, min_range_m: float | None = None) -> np.ndarray:
+    """The heightmap of a depth image (metres) taken from ``world_T_camera``, over the work surface
+    at ``surface_z_m`` within ``bounds``; a UserError for depth that is not in metres or holds
+    nothing. ``min_range_m``, for a camera looking straight down: nothing lies higher than its
+    height less this, so only the pixels that can see the box's column are back-projected."""
     from stablegrasp.geometry.heightmap import check_depth_units, heightmap_from_depth
 
-    pose = camera.pose()
-    above = float(pose[2, 3]) - cfg.surface_z_m
+    above = float(world_T_camera[2, 3]) - surface_z_m
     check_depth_units(depth, max(above, 0.05))
     top = None if min_range_m is None else max(above - min_range_m, 0.01)
-    return heightmap_from_depth(depth, camera.intrinsics, pose, grid, cfg.surface_z_m, cfg.surface_bounds, top)
+    return heightmap_from_depth(depth, intrinsics, world_T_camera, grid, surface_z_m, bounds, top)
+
+
+def _axis_on_surface(world_T_camera: np.ndarray, surface_z_m: float) -> tuple[float, float]:
+    """World (x, y) where the camera's optical axis meets the work surface (below the camera when
+    the axis runs parallel to it)."""
+    pose = world_T_camera
+    t = (surface_z_m - pose[2, 3]) / pose[2, 2] if abs(pose[2, 2]) > 1e-6 else 0.0
+    return float(pose[0, 3] + t * pose[0, 2]), float(pose[1, 3] + t * pose[1, 2])
 
 
 SURFACE_TOLERANCE_M = 0.005  # a fitted work surface further than this from surface_z_m: check the hand-eye
@@ -161,12 +192,10 @@ def run_check(args: argparse.Namespace) -> int:
             print(f"no hand-eye file {cfg.path(cfg.hand_eye_file)} yet: saved {args.out / 'depth.png'} (mm), "
                   "run `stablegrasp real calibrate` for heightmaps")
             return 0
-        # Centre the heightmap where the optical axis meets the work surface.
         pose = cell.camera.pose()
-        t = (cfg.surface_z_m - pose[2, 3]) / pose[2, 2] if abs(pose[2, 2]) > 1e-6 else 0.0
-        centre = (float(pose[0, 3] + t * pose[0, 2]), float(pose[1, 3] + t * pose[1, 2]))
+        centre = _axis_on_surface(pose, cfg.surface_z_m)
         grid = HeightmapGrid(objects.heightmap, centre)
-        hm = _heightmap(depth, cell.camera, grid, cfg)
+        hm = _heightmap(depth, cell.camera.intrinsics, pose, grid, cfg.surface_z_m, cfg.surface_bounds)
         _heightmap_png(args.out / "heightmap.png", hm, objects.entropy.max_height_m)
         print(f"heightmap: centred at {np.round(centre, 3).tolist()} m, max {np.nanmax(hm, initial=0.0) * 1000:.1f} mm, "
               f"{(np.nan_to_num(hm) > 0).mean() * 100:.1f}% occupied, {np.isnan(hm).mean() * 100:.1f}% unknown "
@@ -236,24 +265,26 @@ def _view_joints(arm, cfg, objects, flange_T_camera: np.ndarray, centre: tuple[f
 
 @_hardware_errors_are_user_errors
 def run_demo(args: argparse.Namespace) -> int:
+    from stablegrasp.cli.decision import decide, describe, recorded, save_decision_image
     from stablegrasp.config import load_config
-    from stablegrasp.geometry.feasibility import action_mask
     from stablegrasp.geometry.heightmap import HeightmapGrid
     from stablegrasp.hardware.cell_config import load_cell_config, pose_matrix
     from stablegrasp.hardware.dry_run import DryRunArm
     from stablegrasp.hardware.handeye import load_hand_eye
     from stablegrasp.hardware.real_cell import open_cell
-    from stablegrasp.evaluation.media import decision_maps, decision_panel, save_png
-    from stablegrasp.geometry.action import action_pose
     from stablegrasp.policy.agent import Agent, resolve_policy
     from stablegrasp.primitive import Primitive
     from stablegrasp.world import primitives
 
-    cfg = load_cell_config(args.config)
-    objects = load_config(cfg.objects)
     if args.target:
         raise UserError("--target CLASS needs perception of the real cell's objects, which this version does "
                         "not have yet; give the target's centre with --target-xy X Y")
+    if args.replay is not None:
+        return run_replay(args)
+    if args.config is None:
+        raise UserError("give the cell's settings, --config cell.yaml (or decide on a recording: --replay DIR)")
+    cfg = load_cell_config(args.config)
+    objects = load_config(cfg.objects)
     centre = tuple(args.target_xy) if args.target_xy else (0.0, 0.0)
     lo, hi = cfg.robot.workspace_min, cfg.robot.workspace_max
     if not all(np.isfinite(centre)) or not (lo[0] <= centre[0] <= hi[0] and lo[1] <= centre[1] <= hi[1]):
@@ -275,34 +306,204 @@ def run_demo(args: argparse.Namespace) -> int:
         for step in range(budget):
             arm.move_joints(_view_joints(arm, cfg, objects, flange_T_camera, centre)[None])
             # A dry run captures from where the arm really is (it never moved): start it at the view pose.
-            hm = _heightmap(cell.camera.capture(), cell.camera, grid, cfg, objects.camera.min_range_m)
-            action = agent.act(hm, feasible=action_mask(hm, grid, cfg.surface_bounds, agent.rotations, p.push_length_m))
-            d = action.decision
-            x, y, z, yaw = action_pose(d.primitive, d.rotation, d.row, d.col, hm, grid, agent.rotations,
-                                       cfg.surface_z_m, objects.primitive)
-            name = Primitive(d.primitive).name.lower()
-            # the demo's decision image: heightmap | Q map, chosen pixel and gripper axis, entropy vs threshold
-            save_png(args.out / f"decision_{step:02d}.png", decision_panel(
-                hm, decision_maps(agent, hm, action), action, agent.rule.threshold, agent.rotations))
-            print(f"step {step}: entropy {action.entropy:.3f} (threshold {agent.rule.threshold:.3f}) -> {name} at "
-                  f"({x:.3f}, {y:.3f}, {z:.3f}) m, yaw {np.degrees(yaw):.0f} deg, Q {d.q_value:.3f}")
-            if d.primitive == Primitive.GRASP:
+            camera = cell.camera
+            hm = _heightmap(camera.capture(), camera.intrinsics, camera.pose(), grid, cfg.surface_z_m,
+                            cfg.surface_bounds, objects.camera.min_range_m)
+            action, (x, y, z, yaw) = decide(agent, hm, grid, cfg.surface_z_m, cfg.surface_bounds)
+            decision = recorded(action, (x, y, z, yaw))
+            save_decision_image(args.out / f"decision_{step:02d}.png", agent, hm, action)
+            print(f"step {step}: {describe(decision, agent.rule.threshold)}")
+            if action.decision.primitive == Primitive.GRASP:
                 result = primitives.grasp(arm, x, y, z, yaw, p)
             else:
                 result = primitives.push(arm, x, y, z, yaw, p)
             if result.refused:
-                print(f"step {step}: {name} refused before moving: {result.refused}")
-            held = d.primitive == Primitive.GRASP and result.object_detected and arm.state().object_detected
-            steps.append({"step": step, "primitive": name, "entropy": action.entropy, "pose": [x, y, z, yaw],
-                          "refused": result.refused, "held": held})
+                print(f"step {step}: {decision.primitive} refused before moving: {result.refused}")
+            held = decision.primitive == "grasp" and result.object_detected and arm.state().object_detected
+            steps.append({"step": step, "primitive": decision.primitive, "entropy": action.entropy,
+                          "pose": [x, y, z, yaw], "refused": result.refused, "held": held})
             if held:
                 place = pose_matrix(cfg.robot.place_pose)
                 primitives.place(arm, place[0, 3], place[1, 3], place[2, 3], p)
                 print(f"step {step}: target held and placed")
                 break
         report = {"dry_run": args.dry_run, "target_xy": centre, "success": held, "actions": len(steps), "steps": steps}
-        if args.dry_run:
+        if isinstance(arm, DryRunArm):
             report["motions"] = arm.motions
     write_json(args.out / "run.json", report)
     print(f"{'dry run' if args.dry_run else 'run'}: {len(steps)} action(s), target held: {held} -> {args.out / 'run.json'}")
+    return 0
+
+
+# -- recordings --------------------------------------------------------------------------------------
+
+MAX_FRAMES = 10_000
+
+
+def _no_gripper() -> NoReturn:
+    from stablegrasp.hardware.errors import HardwareError
+
+    raise HardwareError("real record opened no gripper")
+
+
+class _NoGripper:
+    """`real record` reads where the arm is and opens no gripper: nothing there may ask for one."""
+
+    def open_gripper(self) -> None:
+        _no_gripper()
+
+    def close_gripper(self) -> bool:
+        _no_gripper()
+
+    def opening_m(self) -> float:
+        _no_gripper()
+
+    def object_detected(self) -> bool:
+        _no_gripper()
+
+
+def _check_target_xy(target_xy: Sequence[float] | None) -> None:
+    if target_xy is not None and not all(np.isfinite(target_xy)):
+        raise UserError(f"--target-xy {target_xy} must be finite (world metres)")
+
+
+@_hardware_errors_are_user_errors
+def run_record(args: argparse.Namespace) -> int:
+    """`real record`: frames of the wrist camera, with its pose when the cell is calibrated. Opens
+    the camera, and the arm only for the pose (the flange through the hand-eye transform); never the
+    gripper. Without a hand-eye file the frames have no pose: a replay refuses them."""
+    from stablegrasp.hardware.cell_config import load_cell_config
+    from stablegrasp.hardware.handeye import load_hand_eye
+    from stablegrasp.hardware.realsense import RealSenseCamera
+    from stablegrasp.hardware.ur_arm import URArm
+    from stablegrasp.recording import INDEX, Header, RecordingWriter
+    from stablegrasp.storage import check_output
+
+    cfg = load_cell_config(args.config)
+    if not 1 <= args.frames <= MAX_FRAMES:
+        raise UserError(f"--frames must be 1..{MAX_FRAMES}, not {args.frames}")
+    _check_target_xy(args.target_xy)
+    check_output(args.out, "--out", folder=True)
+    RecordingWriter.check_new(args.out)
+    hand_eye = cfg.path(cfg.hand_eye_file)
+    calibrated = hand_eye.is_file()
+    with contextlib.ExitStack() as stack:
+        if calibrated:
+            flange_T_camera = load_hand_eye(hand_eye)
+            arm = URArm.connect(cfg.robot, _NoGripper())
+            stack.callback(arm.disconnect)
+            camera = RealSenseCamera(cfg.camera, arm.flange_pose, flange_T_camera)
+        else:
+            camera = RealSenseCamera(cfg.camera, lambda: np.eye(4), np.eye(4))
+            print(f"no hand-eye file {hand_eye} yet: the frames get no camera pose, which a replay needs "
+                  "(run `stablegrasp real calibrate`)")
+        stack.callback(camera.stop)
+        print(_camera_line(camera))
+        c = camera.info
+        source = {"kind": "realsense", "name": c.name, "serial": c.serial, "firmware": c.firmware,
+                  "sdk_version": c.sdk_version, "depth_unit_m": c.depth_scale_m, "align_to": cfg.camera.align_to,
+                  "hand_eye": str(hand_eye) if calibrated else None}
+        writer = RecordingWriter(args.out, Header(cfg.objects, camera.intrinsics, cfg.surface_z_m,
+                                                  cfg.surface_bounds, source))
+        for i in range(args.frames):
+            depth, rgb = camera.capture_rgbd()
+            pose = camera.pose() if calibrated else None  # the arm holds still while recording
+            frame = writer.add(depth, pose, target_xy=args.target_xy, rgb=rgb)
+            where = "" if pose is None else f", camera at {np.round(pose[:3, 3], 3).tolist()} m"
+            print(f"frame {i}: {(depth > 0).mean() * 100:.1f}% valid depth{where} -> {args.out / frame.depth}")
+    print(f"recorded {args.frames} frame(s) -> {args.out / INDEX}")
+    return 0
+
+
+def _check_in_view(xy: tuple[float, float], surface_z_m: float, intrinsics: Intrinsics, world_T_camera: np.ndarray,
+                   where: str) -> None:
+    """UserError unless world (x, y) on the work surface lies in the camera's image: a heightmap
+    centred off the image would hold nothing the camera saw."""
+    p = np.linalg.solve(world_T_camera, [xy[0], xy[1], surface_z_m, 1.0])  # camera frame, metres
+    at = f"({xy[0]:.3f}, {xy[1]:.3f}) m"
+    if p[2] <= 0:
+        raise UserError(f"{where}: the heightmap's centre {at} lies behind the camera")
+    u = intrinsics.fx * p[0] / p[2] + intrinsics.cx
+    v = intrinsics.fy * p[1] / p[2] + intrinsics.cy
+    if not (-0.5 <= u < intrinsics.width - 0.5 and -0.5 <= v < intrinsics.height - 0.5):
+        raise UserError(f"{where}: the heightmap's centre {at} is outside the camera's view (pixel "
+                        f"({u:.0f}, {v:.0f}) of {intrinsics.width}x{intrinsics.height}): nothing around it was seen")
+
+
+def frame_heightmap(recording: Recording, frame: Frame, objects: ObjectSetConfig,
+                    target_xy: Sequence[float] | None = None) -> tuple[np.ndarray, HeightmapGrid, str]:
+    """(heightmap, grid, what it is centred on) of a recorded frame, built as `real run` builds one
+    from the camera: centred on ``target_xy`` if given, else on the frame's target, else where the
+    optical axis meets the work surface. A UserError naming the frame for a frame without a pose,
+    a centre off the image, or depth that holds nothing or is not in metres."""
+    from stablegrasp.geometry.heightmap import HeightmapGrid
+
+    h, where = recording.header, str(recording.folder / frame.depth)
+    pose = frame.world_T_camera
+    if pose is None:
+        raise UserError(f"{where}: the frame has no camera pose (recorded without a hand-eye calibration)")
+    if target_xy is not None:
+        centre, centred_on = (float(target_xy[0]), float(target_xy[1])), "--target-xy"
+    elif frame.target_xy is not None:
+        centre, centred_on = frame.target_xy, "target"
+    else:
+        centre, centred_on = _axis_on_surface(pose, h.surface_z_m), "optical axis"
+    _check_in_view(centre, h.surface_z_m, h.intrinsics, pose, where)
+    grid = HeightmapGrid(objects.heightmap, centre)
+    depth = recording.depth_m(frame)
+    try:
+        hm = _heightmap(depth, h.intrinsics, pose, grid, h.surface_z_m, h.surface_bounds, objects.camera.min_range_m)
+    except UserError as exc:  # the depth checks' message names no file
+        raise UserError(f"{where}: {exc}") from None
+    return hm, grid, centred_on
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    """`real run --replay DIR`: each frame of a recording through the heightmap, the entropy and the
+    policy, as the cell's run would; writes the decision images and replay.json. No device."""
+    from dataclasses import asdict
+
+    from stablegrasp.cli.decision import decide, describe, recorded, save_decision_image
+    from stablegrasp.config import load_config
+    from stablegrasp.policy.agent import Agent, resolve_policy
+    from stablegrasp.recording import read_recording
+    from stablegrasp.storage import check_output
+
+    for given, flag in ((args.config is not None, "--config"), (args.dry_run, "--dry-run")):
+        if given:
+            raise UserError(f"--replay decides on a recording and opens no device: leave out {flag} (the recording "
+                            "holds the object set, the camera and the work surface)")
+    _check_target_xy(args.target_xy)
+    recording = read_recording(args.replay)
+    h = recording.header
+    objects = load_config(h.object_set, h.overrides)
+    check_output(args.out, "--out", folder=True)
+    weights = resolve_policy(args.policy, objects.name, args.method)
+    # Every frame's heightmap first: a bad frame stops the replay before the policy loads.
+    heightmaps = [frame_heightmap(recording, f, objects, args.target_xy) for f in recording.frames]
+    agent = Agent.load(weights, objects)
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows, compared = [], []  # compared: per frame with a recorded decision, whether the replay agrees
+    for i, (frame, (hm, grid, centred_on)) in enumerate(zip(recording.frames, heightmaps)):
+        action, pose = decide(agent, hm, grid, h.surface_z_m, h.surface_bounds)
+        decision = recorded(action, pose)
+        image = f"decision_{i:04d}.png"
+        save_decision_image(args.out / image, agent, hm, action)
+        then = frame.decision
+        agrees = None if then is None else (then.primitive, then.rotation, then.row, then.col) == (
+            decision.primitive, decision.rotation, decision.row, decision.col)
+        note = ""
+        if agrees is not None:
+            compared.append(agrees)
+            note = f" ({'as' if agrees else 'NOT as'} recorded)"
+        print(f"frame {i}: {describe(decision, agent.rule.threshold)}{note}")
+        rows.append({"frame": i, "depth": frame.depth, "scene_seed": frame.scene_seed, "centre_xy": grid.center,
+                     "centred_on": centred_on, "decision": asdict(decision), "image": image,
+                     "recorded_decision": None if then is None else asdict(then), "agrees": agrees})
+    report = {"recording": str(args.replay), "object_set": objects.name, "source": h.source, "policy": str(weights),
+              "method": agent.method.name, "entropy_threshold": agent.rule.threshold, "frames": rows,
+              "agreed_with_recorded": sum(compared), "recorded_decisions": len(compared)}
+    write_json(args.out / "replay.json", report)
+    agreed = f", {sum(compared)} of {len(compared)} as recorded" if compared else ""
+    print(f"replay: {len(rows)} frame(s){agreed} -> {args.out / 'replay.json'}")
     return 0

@@ -130,15 +130,18 @@ class RealSenseCamera:
             chain.append(hole_filling)
         return chain
 
-    def _frames(self) -> tuple[np.ndarray, np.ndarray]:
-        """(depth metres, grey image) of the next frame set, in the aligned stream's pixels."""
+    def _frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """(depth metres, grey image, RGB image or None) of the next frame set, all in the aligned
+        stream's pixels; RGB only when depth is aligned to colour (the infrared stream has none)."""
         try:
             frames = self._pipeline.wait_for_frames(self._settings.timeout_ms)
         except RuntimeError as exc:
             raise HardwareError(f"RealSense gave no frames within {self._settings.timeout_ms} ms ({exc})") from None
+        rgb = None
         if self._align is not None:
             frames = self._align.process(frames)
-            image = cv2.cvtColor(np.asanyarray(frames.get_color_frame().get_data()), cv2.COLOR_BGR2GRAY)
+            bgr = np.asanyarray(frames.get_color_frame().get_data())
+            image, rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY), cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
         else:
             image = np.asanyarray(frames.get_infrared_frame(1).get_data()).copy()
         depth_frame = frames.get_depth_frame()
@@ -150,7 +153,7 @@ class RealSenseCamera:
             intr = depth_frame.get_profile().as_video_stream_profile().get_intrinsics()
             self._intrinsics = Intrinsics(intr.width, intr.height, intr.fx, intr.fy, intr.ppx, intr.ppy)
             self.distortion = np.asarray(intr.coeffs, dtype=float)
-        return depth, image
+        return depth, image, rgb
 
     @property
     def intrinsics(self) -> Intrinsics:
@@ -165,8 +168,13 @@ class RealSenseCamera:
 
     def capture_image(self) -> np.ndarray:
         """A grey (H, W) uint8 image in the same pixels as the depth (for the ChArUco board)."""
-        _, image = self._frames()
-        return image
+        return self._frames()[1]
+
+    def capture_rgbd(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """Depth (H, W) metres and the RGB (H, W, 3) uint8 image of the same frame set, in the same
+        pixels; RGB None when depth is aligned to the infrared stream (for recordings)."""
+        depth, _, rgb = self._frames()
+        return depth, rgb
 
     def stop(self) -> None:
         self._pipeline.stop()

@@ -1,0 +1,360 @@
+"""Recordings of the wrist camera: per frame its depth image, colour image and pose, in one folder.
+
+A recording is what a wrist camera saw, without the camera: ``stablegrasp record`` writes the
+simulator's captures, ``stablegrasp real record`` the RealSense's, and ``stablegrasp real run --replay``
+puts either through the heightmap and the policy with no device. Nothing in it depends on which cell
+took it but ``source``, so it sits below both cells (world, hardware) and above geometry, whose
+:class:`Intrinsics` and :class:`SurfaceBounds` it stores.
+
+Folder (format ``stablegrasp-recording``, version 1)::
+
+    recording.json          the index below
+    frame_0000_depth.npy    (H, W) depth along the optical axis; value x depth_scale_m = metres
+    frame_0000_rgb.png      (H, W) 8-bit colour in the depth's pixels, when the camera has colour
+
+``recording.json``:
+
+- ``format``, ``version``: ``"stablegrasp-recording"``, 1.
+- ``object_set``, ``overrides``: the set whose heightmap box, entropy and primitives apply, and the
+  ``--set`` changes made to it (``section.key=value``).
+- ``source``: what took it (``{"kind": "simulation"}``, or the RealSense's name, serial and depth unit).
+- ``intrinsics``: ``width``, ``height`` (pixels of every depth image), ``fx``, ``fy``, ``cx``, ``cy`` (pixels).
+- ``depth_scale_m``: metres per unit of the stored depth values. The writers store float32 metres (1.0):
+  lossless for the simulator's ray-cast depth and for the RealSense's z16 units times its scale alike.
+  A reader also takes integer arrays or 16-bit PNGs (``.png``) in sensor units with their scale.
+- ``surface``: ``z_m``, the world height heights are measured from, and ``xy_m``, the work surface
+  ``[x_min, x_max, y_min, y_max]`` (a bin's floor) or null. Without them the same depth gives another
+  state: a bin's walls would enter the heightmap and every height would shift.
+- ``frames``, each: ``depth`` and ``rgb`` (file names in the folder; rgb null without colour),
+  ``world_T_camera`` (4x4, OpenCV camera axes in the world frame, metres; null when it was not known:
+  no hand-eye calibration), ``target_xy`` (the target's world x, y in metres, or null), ``scene_seed``
+  (a simulated scene's seed, or null) and ``decision`` (what the policy chose on this frame when the
+  writer ran one, or null: ``primitive`` grasp|push, ``rotation``, ``row``, ``col``, ``q``, ``entropy``
+  in nats, ``pose`` [x, y, z, yaw] in metres and radians).
+
+Every file goes through :func:`stablegrasp.storage.atomic_write`, and the index is rewritten after
+each frame: a recording cut short (Ctrl-C, a lost camera) holds every frame taken so far. Reading
+checks everything: a damaged or hand-edited recording is a :class:`UserError` of one line.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Set
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from stablegrasp.config import OBJECT_SETS
+from stablegrasp.errors import UserError
+from stablegrasp.geometry.heightmap import Intrinsics, SurfaceBounds
+from stablegrasp.storage import atomic_write, write_json
+
+FORMAT = "stablegrasp-recording"
+VERSION = 1
+INDEX = "recording.json"
+MAX_PIXELS = 8192  # per side, as the simulated camera's settings allow
+MAX_SEED = 2**32 - 1
+RIGID_TOLERANCE = 1e-3  # a pose's rotation may be this far from orthonormal (rounding of a calibration)
+PRIMITIVES = ("grasp", "push")
+
+
+@dataclass(frozen=True)
+class RecordedDecision:
+    """What the policy chose on a frame."""
+
+    primitive: str  # grasp | push
+    rotation: int  # k of the set's R rotations
+    row: int  # heightmap cell
+    col: int
+    q: float
+    entropy: float  # nats, of the heightmap the choice was made on
+    pose: tuple[float, float, float, float]  # world x, y, z (metres), yaw (radians)
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One capture: its files and what was known when it was taken."""
+
+    depth: str  # file name in the recording's folder
+    rgb: str | None
+    world_T_camera: np.ndarray | None  # 4x4, OpenCV axes; None: not known (no hand-eye calibration)
+    target_xy: tuple[float, float] | None  # world metres; None: not known
+    scene_seed: int | None = None
+    decision: RecordedDecision | None = None
+
+
+@dataclass(frozen=True)
+class Header:
+    """What holds for every frame of a recording."""
+
+    object_set: str
+    intrinsics: Intrinsics
+    surface_z_m: float
+    surface_bounds: SurfaceBounds | None
+    source: dict[str, Any] = field(default_factory=dict)
+    overrides: tuple[str, ...] = ()
+    depth_scale_m: float = 1.0
+
+
+@dataclass(frozen=True)
+class Recording:
+    folder: Path
+    header: Header
+    frames: tuple[Frame, ...]
+
+    def depth_m(self, frame: Frame) -> np.ndarray:
+        """The frame's depth image (H, W) float32, metres; 0, NaN or inf where invalid."""
+        path = self.folder / frame.depth
+        if path.suffix == ".npy":
+            try:
+                raw = np.load(path, allow_pickle=False)
+            except Exception:  # numpy raises many kinds for a damaged file
+                raise UserError(f"{path}: not a readable .npy array") from None
+        else:
+            raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+            if raw is None or raw.dtype != np.uint16:
+                raise UserError(f"{path}: not a 16-bit PNG depth image")
+        if not isinstance(raw, np.ndarray) or raw.dtype.kind not in "iuf":
+            raise UserError(f"{path}: not a depth image (an array of numbers expected)")
+        _check_size(path, raw.shape, self.header.intrinsics, "depth image", 2)
+        return raw.astype(np.float32) * np.float32(self.header.depth_scale_m)
+
+    def rgb(self, frame: Frame) -> np.ndarray | None:
+        """The frame's colour image (H, W, 3) uint8 RGB, or None."""
+        if frame.rgb is None:
+            return None
+        path = self.folder / frame.rgb
+        bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise UserError(f"{path}: not a readable PNG image")
+        _check_size(path, bgr.shape, self.header.intrinsics, "colour image", 3)
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def _check_size(path: Path, shape: tuple[int, ...], intrinsics: Intrinsics, what: str, ndim: int) -> None:
+    """(H, W) for depth, (H, W, 3) for colour, of the intrinsics' size."""
+    expected = (intrinsics.height, intrinsics.width, 3)[:ndim]
+    if tuple(shape) != expected:
+        size = "x".join(map(str, (shape[1], shape[0], *shape[2:]))) if len(shape) >= 2 else f"of shape {tuple(shape)}"
+        raise UserError(f"{path}: the {what} is {size}, the recording's intrinsics say "
+                        f"{'x'.join(map(str, (expected[1], expected[0], *expected[2:])))}")
+
+
+def read_recording(folder: Path) -> Recording:
+    """The recording in ``folder``, its index checked and every frame's files present."""
+    folder = Path(folder)
+    index = folder / INDEX
+    if not folder.is_dir():
+        raise UserError(f"recording folder not found: {folder}")
+    if not index.is_file():
+        raise UserError(f"{folder}: no {INDEX}, not a recording")
+    try:
+        raw = json.loads(index.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError:
+        raise UserError(f"{index}: not a text file (UTF-8 JSON expected)") from None
+    except json.JSONDecodeError as exc:
+        raise UserError(f"{index}: not valid JSON (line {exc.lineno})") from None
+    except RecursionError:
+        raise UserError(f"{index}: nested too deeply to be a recording") from None
+    header, frames = _parse(raw, str(index))
+    for i, frame in enumerate(frames):
+        for name in (frame.depth, frame.rgb):
+            if name is not None and not (folder / name).is_file():
+                raise UserError(f"{index}: frames[{i}]'s file {name} is missing from {folder}")
+    return Recording(folder, header, frames)
+
+
+class RecordingWriter:
+    """Writes a new recording into ``folder``, one frame at a time."""
+
+    def __init__(self, folder: Path, header: Header) -> None:
+        self.folder = Path(folder)
+        self.check_new(self.folder)
+        self.header = header
+        self._frames: list[dict[str, Any]] = []
+        _header(self._document(), "the recording to write")  # what is written can be read back
+
+    @staticmethod
+    def check_new(folder: Path) -> None:
+        """UserError when ``folder`` already holds a recording (checked before any device opens)."""
+        if (Path(folder) / INDEX).exists():
+            raise UserError(f"{folder} already holds a recording: choose a new folder")
+
+    def add(self, depth_m: np.ndarray, world_T_camera: np.ndarray | None, *,
+            target_xy: tuple[float, float] | None = None, rgb: np.ndarray | None = None,
+            scene_seed: int | None = None, decision: RecordedDecision | None = None) -> Frame:
+        """Write one frame: depth (H, W) metres, its pose and colour (H, W, 3) RGB uint8 if known."""
+        name = f"frame_{len(self._frames):04d}"
+        depth_file, rgb_file = f"{name}_depth.npy", f"{name}_rgb.png"
+        entry: dict[str, Any] = {
+            "depth": depth_file,
+            "rgb": None if rgb is None else rgb_file,
+            "world_T_camera": None if world_T_camera is None else np.asarray(world_T_camera, dtype=float).tolist(),
+            "target_xy": None if target_xy is None else [float(v) for v in target_xy],
+            "scene_seed": scene_seed,
+            "decision": None if decision is None else {**asdict(decision), "pose": [float(v) for v in decision.pose]},
+        }
+        frame = _frame(entry, f"frame {name}")
+        depth = np.asarray(depth_m, dtype=np.float32)
+        _check_size(self.folder / depth_file, depth.shape, self.header.intrinsics, "depth image", 2)
+        atomic_write(self.folder / depth_file, lambda f: np.save(f, depth, allow_pickle=False))
+        if rgb is not None:
+            _check_size(self.folder / rgb_file, np.shape(rgb), self.header.intrinsics, "colour image", 3)
+            ok, png = cv2.imencode(".png", cv2.cvtColor(np.asarray(rgb, dtype=np.uint8), cv2.COLOR_RGB2BGR))
+            if not ok:
+                raise UserError(f"{self.folder / rgb_file}: the colour image could not be encoded")
+            atomic_write(self.folder / rgb_file, lambda f: f.write(png.tobytes()))
+        self._frames.append(entry)
+        write_json(self.folder / INDEX, self._document())
+        return frame
+
+    def _document(self) -> dict[str, Any]:
+        h, intr = self.header, self.header.intrinsics
+        bounds = h.surface_bounds
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "object_set": h.object_set,
+            "overrides": list(h.overrides),
+            "source": h.source,
+            "intrinsics": {"width": int(intr.width), "height": int(intr.height), "fx": float(intr.fx),
+                           "fy": float(intr.fy), "cx": float(intr.cx), "cy": float(intr.cy)},
+            "depth_scale_m": float(h.depth_scale_m),
+            "surface": {"z_m": float(h.surface_z_m),
+                        "xy_m": None if bounds is None else [float(v) for v in (*bounds.x, *bounds.y)]},
+            "frames": self._frames,
+        }
+
+
+# -- checking the index ------------------------------------------------------------------------------
+
+_TOP = {"format", "version", "object_set", "overrides", "source", "intrinsics", "depth_scale_m", "surface", "frames"}
+_FRAME = {"depth", "rgb", "world_T_camera", "target_xy", "scene_seed", "decision"}
+_DECISION = {"primitive", "rotation", "row", "col", "q", "entropy", "pose"}
+
+
+def _parse(raw: Any, where: str) -> tuple[Header, tuple[Frame, ...]]:
+    header = _header(raw, where)
+    if not isinstance(raw["frames"], list) or not raw["frames"]:
+        raise UserError(f"{where}: frames must be a list of at least one frame")
+    return header, tuple(_frame(f, f"{where}: frames[{i}]") for i, f in enumerate(raw["frames"]))
+
+
+def _header(raw: Any, where: str) -> Header:
+    """Everything of the index but its frames."""
+    doc = _mapping(raw, where, _TOP, _TOP)
+    if doc["format"] != FORMAT:
+        raise UserError(f"{where}: not a stablegrasp recording (format {doc['format']!r}, expected {FORMAT!r})")
+    if doc["version"] != VERSION:
+        raise UserError(f"{where}: recording version {doc['version']!r}; this version reads {VERSION}")
+    if doc["object_set"] not in OBJECT_SETS:
+        raise UserError(f"{where}: object_set must be one of {', '.join(OBJECT_SETS)}, not {doc['object_set']!r}")
+    overrides = doc["overrides"]
+    if not isinstance(overrides, list) or not all(isinstance(o, str) for o in overrides):
+        raise UserError(f"{where}: overrides must be a list of section.key=value strings")
+    if not isinstance(doc["source"], dict):
+        raise UserError(f"{where}: source must be a mapping")
+    intr = _mapping(doc["intrinsics"], f"{where}: intrinsics", {"width", "height", "fx", "fy", "cx", "cy"})
+    size = [_integer(intr[k], f"{where}: intrinsics.{k}", 1, MAX_PIXELS) for k in ("width", "height")]
+    focal = [_number(intr[k], f"{where}: intrinsics.{k}", positive=True) for k in ("fx", "fy")]
+    centre = [_number(intr[k], f"{where}: intrinsics.{k}") for k in ("cx", "cy")]
+    surface = _mapping(doc["surface"], f"{where}: surface", {"z_m", "xy_m"})
+    xy = surface["xy_m"]
+    if xy is not None:
+        xy = _numbers(xy, f"{where}: surface.xy_m", 4)
+        if xy[0] >= xy[1] or xy[2] >= xy[3]:
+            raise UserError(f"{where}: surface.xy_m must be [x_min, x_max, y_min, y_max] with min < max")
+    return Header(
+        object_set=doc["object_set"],
+        intrinsics=Intrinsics(*size, *focal, *centre),
+        surface_z_m=_number(surface["z_m"], f"{where}: surface.z_m"),
+        surface_bounds=None if xy is None else SurfaceBounds((xy[0], xy[1]), (xy[2], xy[3])),
+        source=doc["source"],
+        overrides=tuple(overrides),
+        depth_scale_m=_number(doc["depth_scale_m"], f"{where}: depth_scale_m", positive=True),
+    )
+
+
+def _frame(raw: Any, where: str) -> Frame:
+    f = _mapping(raw, where, _FRAME, {"depth"})
+    pose = f.get("world_T_camera")
+    if pose is not None:
+        if not isinstance(pose, list) or len(pose) != 4:
+            raise UserError(f"{where}.world_T_camera must be 4 rows of 4 numbers")
+        pose = np.array([_numbers(row, f"{where}.world_T_camera's rows", 4) for row in pose])
+        rotation = pose[:3, :3]
+        if (not np.allclose(pose[3], [0, 0, 0, 1]) or not np.allclose(rotation.T @ rotation, np.eye(3), atol=RIGID_TOLERANCE)
+                or np.linalg.det(rotation) < 0):
+            raise UserError(f"{where}.world_T_camera must be a rigid transform (a rotation, a translation, last row 0 0 0 1)")
+    target = f.get("target_xy")
+    seed = f.get("scene_seed")
+    decision = f.get("decision")
+    return Frame(
+        depth=_file_name(f["depth"], f"{where}.depth", (".npy", ".png")),
+        rgb=None if f.get("rgb") is None else _file_name(f["rgb"], f"{where}.rgb", (".png",)),
+        world_T_camera=pose,
+        target_xy=None if target is None else _pair(_numbers(target, f"{where}.target_xy", 2)),
+        scene_seed=None if seed is None else _integer(seed, f"{where}.scene_seed", 0, MAX_SEED),
+        decision=None if decision is None else _decision(decision, f"{where}.decision"),
+    )
+
+
+def _decision(raw: Any, where: str) -> RecordedDecision:
+    d = _mapping(raw, where, _DECISION, _DECISION)
+    if d["primitive"] not in PRIMITIVES:
+        raise UserError(f"{where}.primitive must be grasp or push, not {d['primitive']!r}")
+    rotation, row, col = (_integer(d[k], f"{where}.{k}", 0, MAX_PIXELS) for k in ("rotation", "row", "col"))
+    entropy = _number(d["entropy"], f"{where}.entropy")
+    if entropy < 0:
+        raise UserError(f"{where}.entropy must be >= 0 nats, not {entropy}")
+    x, y, z, yaw = _numbers(d["pose"], f"{where}.pose", 4)
+    return RecordedDecision(d["primitive"], rotation, row, col, _number(d["q"], f"{where}.q"), entropy, (x, y, z, yaw))
+
+
+def _mapping(raw: Any, where: str, keys: Set[str], required: Set[str] = frozenset()) -> dict[str, Any]:
+    if not isinstance(raw, dict):
+        raise UserError(f"{where} must be a mapping, not {type(raw).__name__}")
+    unknown, missing = set(raw) - keys, required - set(raw)
+    if unknown:
+        raise UserError(f"{where}: unknown key {sorted(unknown)[0]!r} (known: {', '.join(sorted(keys))})")
+    if missing:
+        raise UserError(f"{where}: missing key {sorted(missing)[0]!r}")
+    return raw
+
+
+def _number(value: Any, where: str, *, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise UserError(f"{where} must be a finite number, not {value!r:.40}")
+    if positive and value <= 0:
+        raise UserError(f"{where} must be > 0, not {value}")
+    return float(value)
+
+
+def _numbers(value: Any, where: str, count: int) -> list[float]:
+    if not isinstance(value, list) or len(value) != count:
+        raise UserError(f"{where} must be a list of {count} numbers")
+    return [_number(v, where) for v in value]
+
+
+def _pair(values: list[float]) -> tuple[float, float]:
+    return values[0], values[1]
+
+
+def _integer(value: Any, where: str, low: int, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise UserError(f"{where} must be a whole number in {low}..{high}, not {value!r:.40}")
+    return value
+
+
+def _file_name(value: Any, where: str, suffixes: tuple[str, ...]) -> str:
+    """A plain file name in the recording's folder: nothing outside it can be named."""
+    if (not isinstance(value, str) or value in ("", ".", "..") or any(c in value for c in "/\\\0")
+            or not value.endswith(suffixes)):
+        raise UserError(f"{where} must be a file name in the recording's folder ending in "
+                        f"{' or '.join(suffixes)}, not {value!r:.60}")
+    return value
