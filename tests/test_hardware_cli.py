@@ -57,6 +57,14 @@ def test_camera_only_check_opens_the_camera_alone_and_finds_the_surface(tmp_path
     assert (tmp_path / "out" / "depth.png").is_file() and ("device", "123") in log and log[-1] == ("stop",)
 
 
+@pytest.mark.parametrize("pose", [[99.0, 0, 0, 0, 0, 0], [float("nan"), 0, 0, 0, 0, 0]])
+def test_calibration_poses_outside_the_joint_limits_are_refused_before_any_device(tmp_path, capsys, pose):
+    (tmp_path / "calibration_poses.yaml").write_text(yaml.safe_dump([HOME.tolist(), pose]))
+    assert main(["real", "calibrate", "--config", str(_cell(tmp_path)), "--out", str(tmp_path / "out")]) == 2
+    err = _one_error_line(capsys)
+    assert "pose 2" in err and "outside robot.joint_lower/joint_upper" in err and "DeviceUnavailable" not in err
+
+
 def test_run_without_devices_one_line_exit_2(tmp_path, capsys):
     from stablegrasp.config import load_config
     from stablegrasp.hardware.handeye import HandEyeResult, save_hand_eye

@@ -234,6 +234,10 @@ def run_calibrate(args: argparse.Namespace) -> int:
             joints = np.empty(0)
         if joints.ndim != 2 or joints.shape[1] != 6:
             raise UserError(f"{poses_path}: expected a list of poses, 6 joint angles (radians) each")
+        # Checked before any device opens: the arm is about to visit every one of them.
+        for i, q in enumerate(joints):
+            if not cfg.robot.within_joint_limits(q):  # NaN is never within
+                raise UserError(f"{poses_path}: pose {i + 1} {q.tolist()} lies outside robot.joint_lower/joint_upper")
         images, flanges = [], []
         with open_cell(cfg, require_hand_eye=False) as cell:
             for i, q in enumerate(joints):
