@@ -42,12 +42,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from stablegrasp import __version__
-    from stablegrasp.config import config_to_dict, load_config
+    from stablegrasp.config import load_config
     from stablegrasp.evaluation.media import EpisodeRecorder, decision_maps, decision_panel, save_png
-    from stablegrasp.evaluation.metrics import EpisodeRecord, summarise
     from stablegrasp.policy.agent import Agent, resolve_policy
-    from stablegrasp.storage import write_json
+    from stablegrasp.storage import check_output, write_json
     from stablegrasp.task.planner import TaskPlanner
     from stablegrasp.task.sim_workcell import SimWorkcell
     from stablegrasp.world.scenes import make_scene
@@ -56,8 +54,6 @@ def run(args: argparse.Namespace) -> int:
     if not 1 <= args.targets <= MAX_TARGETS:
         raise UserError(f"--targets must be 1..{MAX_TARGETS}, not {args.targets}")
     check_seed(args.seed)
-    from stablegrasp.storage import check_output
-
     check_output(args.out, "--out", folder=True)
     check_output(args.json, "--json")
     started = time.perf_counter()
@@ -86,16 +82,33 @@ def run(args: argparse.Namespace) -> int:
     reports = planner.run(target=args.target, max_targets=args.targets)
     if args.target is not None and not reports:
         raise UserError(f"--target {args.target}: perception found no such object in the scene")
-    truth = {o.id: o.model.class_name for o in scene.objects}
     checks = _check_targets(reports, at_start, {o.id for o in sim.objects()})
+    if recorder:
+        recorder.save(args.out / "episode.gif")
+    summary = _summary(args, cfg, agent, scene, cell, reports, checks, weights, time.perf_counter() - started)
+    out_json = args.json or args.out / "summary.json"
+    write_json(out_json, summary)
+    done = sum(r.success for r in reports)
+    print(f"demo: {done}/{len(reports)} targets grasped and placed ({summary['ground_truth']['confirmed_successes']} "
+          f"confirmed by the simulator) in {summary['wall_time_s']:.0f} s; "
+          f"wrote {args.out}/decision_*.png" + (f", {args.out}/episode.gif" if recorder else "") + f", {out_json}")
+    return 0
+
+
+def _summary(args: argparse.Namespace, cfg, agent, scene, cell, reports, checks: list[dict], weights,
+             wall_time_s: float) -> dict:
+    """The demo's JSON: the metrics of its targets, and the simulator's ground truth beside the planner's belief."""
+    from stablegrasp import __version__
+    from stablegrasp.config import config_to_dict
+    from stablegrasp.evaluation.metrics import EpisodeRecord, summarise
+
+    truth = {o.id: o.model.class_name for o in scene.objects}
     records = [
         EpisodeRecord(seed=args.seed, success=r.success, actions=r.actions, pushes=r.pushes, grasps=r.grasps,
                       grasps_held_target=int(r.success))
         for r in reports
     ]
-    if recorder:
-        recorder.save(args.out / "episode.gif")
-    summary = {
+    return {
         **summarise(records),
         "object_set": cfg.name,
         "method": agent.method.name,
@@ -109,17 +122,10 @@ def run(args: argparse.Namespace) -> int:
                     "object nearest to where perception first put it, and whether that object was placed",
         },
         "planning_time_s": cell.planning_times_s,
-        "wall_time_s": time.perf_counter() - started,
+        "wall_time_s": wall_time_s,
         "settings": {"policy": str(weights), "target": args.target, "config": config_to_dict(cfg)},
         "version": __version__,
     }
-    out_json = args.json or args.out / "summary.json"
-    write_json(out_json, summary)
-    done = sum(r.success for r in reports)
-    print(f"demo: {done}/{len(reports)} targets grasped and placed ({summary['ground_truth']['confirmed_successes']} "
-          f"confirmed by the simulator) in {summary['wall_time_s']:.0f} s; "
-          f"wrote {args.out}/decision_*.png" + (f", {args.out}/episode.gif" if recorder else "") + f", {out_json}")
-    return 0
 
 
 def _check_targets(reports, at_start, remaining: set[int]) -> list[dict]:

@@ -81,13 +81,7 @@ def run(args: argparse.Namespace) -> int:
         until_converged=args.until_converged,
     )
     out: Path = args.out
-    from stablegrasp.storage import check_output
-
-    check_output(out, "--out", folder=True)
-    if args.resume and not (out / "checkpoint.pt").is_file():
-        raise UserError(f"--resume: no checkpoint at {out / 'checkpoint.pt'}")
-    if not args.resume and any((out / name).exists() for name in ("checkpoint.pt", "actions.jsonl")):
-        raise UserError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
+    check_run_directory(out, args.resume)
     out.mkdir(parents=True, exist_ok=True)
     # The learner shares the machine with the actors started here (none on a cluster).
     local_actors = args.workers if args.ray_address is None else 0
@@ -115,6 +109,17 @@ def run(args: argparse.Namespace) -> int:
         f"rolling target success {fmt(target)}, grasp success {fmt(grasp)} (last 200)"
     )
     return 0
+
+
+def check_run_directory(out: Path, resume: bool) -> None:
+    """UserError unless ``out`` can take this run: writable, and a run of its own (or the one resumed)."""
+    from stablegrasp.storage import check_output
+
+    check_output(out, "--out", folder=True)
+    if resume and not (out / "checkpoint.pt").is_file():
+        raise UserError(f"--resume: no checkpoint at {out / 'checkpoint.pt'}")
+    if not resume and any((out / name).exists() for name in ("checkpoint.pt", "actions.jsonl")):
+        raise UserError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
 
 
 def resolve_device(name: str) -> str:

@@ -192,6 +192,21 @@ class GraspEnv(gym.Env):
         return action_pose(primitive, k, row, col, self._heightmap, self._grid, self.cfg.learning.rotations,
                            self.sim.surface_z, self.cfg.primitive)
 
+    def _execute(self, primitive: int, x: float, y: float, z: float, yaw: float):
+        """Run the primitive in the cell: (its result, the held object's id, and for a held target its
+        in-hand drift (2,) metres and rotation radians; None where they do not apply)."""
+        if primitive != Primitive.GRASP:
+            return self.sim.push(x, y, z, yaw), None, None, None
+        outcome = self.sim.grasp(x, y, z, yaw)
+        if not outcome.executed or outcome.held_id is None:
+            return outcome, None, None, None
+        held_id = int(outcome.held_id)
+        if any(o.id == held_id for o in self.sim.objects()):  # SimCell puts it aside itself
+            self.sim.remove_object(held_id)
+        if held_id != self.target_id:
+            return outcome, held_id, None, None
+        return outcome, held_id, np.asarray(outcome.drift_xy_m, dtype=float), float(outcome.rotation_rad)
+
     def step(self, action) -> tuple[dict, float, bool, bool, dict]:
         primitive, k, row, col = (int(v) for v in action)
         if not self.action_space.contains(np.array([primitive, k, row, col])):
@@ -200,18 +215,7 @@ class GraspEnv(gym.Env):
         started = time.perf_counter()
         before = self._heightmap
         entropy_before = heightmap_entropy(before, self.cfg.entropy)
-        held_id, drift, rotation = None, None, None
-        if primitive == Primitive.GRASP:
-            outcome = self.sim.grasp(x, y, z, yaw)
-            if outcome.executed and outcome.held_id is not None:
-                held_id = int(outcome.held_id)
-                if held_id == self.target_id:
-                    drift = np.asarray(outcome.drift_xy_m, dtype=float)
-                    rotation = float(outcome.rotation_rad)
-                if any(o.id == held_id for o in self.sim.objects()):  # SimCell puts it aside itself
-                    self.sim.remove_object(held_id)
-        else:
-            outcome = self.sim.push(x, y, z, yaw)
+        outcome, held_id, drift, rotation = self._execute(primitive, x, y, z, yaw)
         self._actions += 1
         target_held = held_id is not None and held_id == self.target_id
         center = self._target_xy()
