@@ -14,7 +14,8 @@ import stablegrasp.policy  # noqa: E402,F401  (first: sets OMP_WAIT_POLICY befor
 import torch  # noqa: E402
 
 from stablegrasp.config import load_config  # noqa: E402
-from stablegrasp.learning.trainer import Trainer, TrainSettings  # noqa: E402
+from stablegrasp.learning.settings import TrainSettings  # noqa: E402
+from stablegrasp.learning.trainer import Trainer  # noqa: E402
 from stablegrasp.method import Method  # noqa: E402
 from test_env import make_env  # noqa: E402
 

@@ -11,7 +11,9 @@ from stablegrasp.config import load_config
 from stablegrasp.errors import UserError
 from stablegrasp.learning.checkpoint import first_difference
 from stablegrasp.learning.replay import ReplayBuffer
-from stablegrasp.learning.trainer import TRAIN_SEED_BASE, Trainer, TrainSettings, epsilon_at, training_scene_seed
+from stablegrasp.learning.rollout import TRAIN_SEED_BASE, training_scene_seed
+from stablegrasp.learning.settings import TrainSettings, epsilon_at
+from stablegrasp.learning.trainer import Trainer
 from stablegrasp.method import Method
 from test_env import make_env
 

@@ -9,7 +9,8 @@ import pytest
 import torch
 
 from stablegrasp.config import load_config
-from stablegrasp.learning.trainer import Trainer, TrainSettings
+from stablegrasp.learning.settings import TrainSettings
+from stablegrasp.learning.trainer import Trainer
 from stablegrasp.policy.network import QNetworks
 from test_env import make_env
 

@@ -58,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from stablegrasp.cli.checks import check_budget, check_greedy_curve
-    from stablegrasp.learning.trainer import Trainer, TrainSettings
+    from stablegrasp.learning.settings import TrainSettings
+    from stablegrasp.learning.trainer import Trainer
     from stablegrasp.method import Method
 
     check_budget(args.steps, args.seed)

@@ -47,7 +47,8 @@ from stablegrasp.evaluation.evaluate import (
     seeded_jobs,
 )
 from stablegrasp.evaluation.metrics import sample_efficiency
-from stablegrasp.learning.trainer import Trainer, TrainSettings
+from stablegrasp.learning.settings import TrainSettings
+from stablegrasp.learning.trainer import Trainer
 from stablegrasp.method import VARIANTS, Method
 from stablegrasp.storage import write_json
 from stablegrasp.world.env import GRASP_OUTCOMES

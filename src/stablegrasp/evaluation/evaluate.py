@@ -29,7 +29,7 @@ from stablegrasp.config import ObjectSetConfig, config_to_dict
 from stablegrasp.errors import UserError
 from stablegrasp.evaluation.metrics import EpisodeRecord, summarise
 from stablegrasp.learning.rewards import make_reward
-from stablegrasp.learning.trainer import TRAIN_SEED_BASE
+from stablegrasp.learning.rollout import TRAIN_SEED_BASE
 from stablegrasp.policy.agent import Agent
 from stablegrasp.policy.repeat import RepeatGuard
 from stablegrasp.primitive import Primitive, RewardFn

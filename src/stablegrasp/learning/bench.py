@@ -66,7 +66,8 @@ def bench_train(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _bench_one(cfg, workers: int, steps: int, seed: int) -> dict[str, Any]:
-    from stablegrasp.learning.trainer import Trainer, TrainSettings
+    from stablegrasp.learning.settings import TrainSettings
+    from stablegrasp.learning.trainer import Trainer
     from stablegrasp.method import Method
 
     with tempfile.TemporaryDirectory() as tmp:

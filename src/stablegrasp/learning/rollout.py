@@ -83,7 +83,7 @@ class Rollout:
     def __init__(self, cfg: ObjectSetConfig, settings: Any, *, index: int = 0, count: int = 1,
                  next_episode: int | None = None, agent: Agent | None = None,
                  make_env: Callable[[ObjectSetConfig, RewardFn], GraspEnv] | None = None) -> None:
-        """``settings``: the run's :class:`~stablegrasp.learning.trainer.TrainSettings`; ``agent``: act
+        """``settings``: the run's :class:`~stablegrasp.learning.settings.TrainSettings`; ``agent``: act
         with this one (the in-process trainer shares its own); ``make_env(cfg, reward)``: the env factory
         (tests pass one with a fake cell), by default a GraspEnv on a SimCell."""
         self.cfg, self.settings, self.index, self.count = cfg, settings, index, count

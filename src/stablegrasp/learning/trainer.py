@@ -58,9 +58,8 @@ from __future__ import annotations
 
 import json
 import random
-import sys
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Callable, Iterable, Protocol
 
@@ -68,109 +67,17 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from stablegrasp import __version__
-from stablegrasp.config import ObjectSetConfig, config_to_dict
-from stablegrasp.errors import UserError
+from stablegrasp.config import ObjectSetConfig
 from stablegrasp.learning.checkpoint import load_checkpoint, save_checkpoint
 from stablegrasp.learning.curves import intervals_agree, plot_greedy_curve, plot_learning_curves
+from stablegrasp.learning.progress import Progress, StepTimes, progress_bar, truncate_log
 from stablegrasp.learning.replay import ReplayBuffer
-from stablegrasp.learning.rollout import SEEDS_PER_RUN, TRAIN_SEED_BASE, Rollout, Transition, training_scene_seed
-from stablegrasp.method import Method
+from stablegrasp.learning.rollout import Rollout, Transition
+from stablegrasp.learning.settings import TrainSettings, epsilon_at, resolved_settings
 from stablegrasp.policy.agent import Agent
 from stablegrasp.primitive import Primitive
-from stablegrasp.storage import remove_stale_temporaries, write_json, write_text
+from stablegrasp.storage import remove_stale_temporaries, write_json
 from stablegrasp.world.env import GraspEnv
-
-__all__ = ["SEEDS_PER_RUN", "TRAIN_SEED_BASE", "Progress", "StepTimes", "TrainSettings", "Trainer", "epsilon_at",
-           "resolved_settings", "training_scene_seed"]
-
-
-@dataclass(frozen=True)
-class TrainSettings:
-    """What a run was asked to do; recorded in settings.json and checked on --resume."""
-
-    method: Method = Method()  # ours or vpg, its switches and phases
-    steps: int = 3000  # actions in total, both phases
-    seed: int = 0
-    depth_noise: str | None = None  # wrist camera noise model (l515, d435) or None
-    workers: int = 0  # Ray rollout actors; 0: act in this process
-    eval_every: int = 0  # actions between greedy-curve points; 0: no greedy curve
-    eval_episodes: int = 50  # scenes of each greedy-curve point
-    until_converged: bool = False  # stop when the greedy curve has converged (steps is the cap)
-
-
-def resolved_settings(cfg: ObjectSetConfig, settings: TrainSettings) -> dict[str, Any]:
-    """Everything that decides the run, as plain data. The method is spread flat, in the keys and
-    order settings.json has always had (``two_phase`` last of the settings): --resume compares them."""
-    m = settings.method
-    rest = {f.name: getattr(settings, f.name) for f in fields(settings) if f.name != "method"}
-    return {
-        "version": __version__,
-        "method": m.name,
-        "entropy_gate": m.entropy_gate,
-        "action_prior": m.action_prior,
-        "stability_reward": m.stability_reward,
-        **rest,
-        "two_phase": m.two_phase,
-        "optimiser": "Adam",
-        "learning_rate": cfg.learning.learning_rate,
-        "weight_decay": cfg.learning.weight_decay,
-        "loss": "Huber (smooth L1, delta 1) at the executed pixel",
-        "centre_channel": "proximity",  # the networks' centre input (policy/network.py)
-        "padding": "replicate",  # of the networks' convolutions (policy/network.py)
-        "scene_seeds": f"{TRAIN_SEED_BASE} + seed * {SEEDS_PER_RUN} + episode",
-        "config": config_to_dict(cfg),
-    }
-
-
-def epsilon_at(step_in_phase: int, cfg: ObjectSetConfig) -> float:
-    """ε after ``step_in_phase`` actions of the current phase: linear decay, then constant."""
-    lc = cfg.learning
-    fraction = min(step_in_phase / max(lc.epsilon_decay_steps, 1), 1.0)
-    return lc.epsilon_start + fraction * (lc.epsilon_end - lc.epsilon_start)
-
-
-@dataclass
-class StepTimes:
-    """Wall seconds of one training step, by part."""
-
-    sim: float = 0.0  # the primitive and the re-capture in the cell
-    capture: float = 0.0  # of which the re-capture
-    forward: float = 0.0  # both networks, all rotations, on the next heightmap
-    backward: float = 0.0  # loss and optimiser step on the executed action
-    replay: float = 0.0  # drawing and training on replayed samples
-
-
-@dataclass
-class Progress:
-    """What a run has done so far: saved with every checkpoint and restored whole."""
-
-    phase: int
-    phase2_start_step: int | None  # the step phase 2 began at; None while in phase 1
-    next_episodes: list[int]  # each rollout's next episode index
-    step: int = 0  # actions consumed
-    phase_start_step: int = 0
-    episode: int = 0  # episodes ended
-    episodes: list[tuple[int, bool]] = field(default_factory=list)  # (step at its end, target held)
-    grasps: list[tuple[int, bool]] = field(default_factory=list)  # (step, target held)
-    curve: list[dict] = field(default_factory=list)  # greedy-curve points
-    times: list[StepTimes] = field(default_factory=list)
-
-    def state_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @classmethod
-    def from_state_dict(cls, state: dict[str, Any]) -> "Progress":
-        """From a checkpoint's state (its keys are these fields; older checkpoints have no curve)."""
-        return cls(
-            phase=int(state["phase"]), phase2_start_step=state["phase2_start_step"],
-            next_episodes=[int(e) for e in state["next_episodes"]], step=int(state["step"]),
-            phase_start_step=int(state["phase_start_step"]), episode=int(state["episode"]),
-            episodes=[(int(s), bool(h)) for s, h in state["episodes"]],
-            grasps=[(int(s), bool(h)) for s, h in state["grasps"]],
-            curve=list(state.get("curve", [])), times=[StepTimes(**t) for t in state["times"]],
-        )
-
 
 class ActionSource(Protocol):
     """Where the learner's transitions come from: the in-process rollout or the Ray actors."""
@@ -246,7 +153,7 @@ class Trainer:
         write_json(self.out / "settings.json", self.resolved)
         if self.progress.step == 0:  # a checkpoint from the start: a run killed at any moment resumes
             self.save()
-        bar = _progress_bar(self.settings.steps, self.progress.step, progress)
+        bar = progress_bar(self.settings.steps, self.progress.step, progress)
         log = (self.out / "actions.jsonl").open("a")
         try:
             self.source = self._open_source()
@@ -459,32 +366,6 @@ class Trainer:
         py = state["rng"]["python"]
         random.setstate((py[-2], tuple(py[:-2]), py[-1]))
         self.last_checkpoint_step = self.progress.step
-        _truncate_log(self.out / "actions.jsonl", self.progress.step)
+        truncate_log(self.out / "actions.jsonl", self.progress.step)
         # A kill between the checkpoint and the weights file leaves weights older than the checkpoint.
         self.agent.save(self.out / "weights.pt")
-
-
-def _truncate_log(path: Path, last_step: int) -> None:
-    """Drop log lines written after the checkpoint (they will be redone), atomically; a cut-off last
-    line (a kill mid-write) is dropped with a warning, a damaged line before it is a UserError."""
-    if not path.is_file():
-        return
-    lines = [line for line in path.read_text(errors="replace").splitlines() if line.strip()]
-    kept = []
-    for number, line in enumerate(lines, 1):
-        try:
-            step = json.loads(line)["step"]
-        except (json.JSONDecodeError, KeyError, TypeError):
-            if number < len(lines):
-                raise UserError(f"{path}: line {number} is not an action record; the log is damaged") from None
-            print(f"{path}: dropped its cut-off last line (the run was killed while writing it)", file=sys.stderr)
-            continue
-        if step <= last_step:
-            kept.append(line)
-    write_text(path, "".join(line + "\n" for line in kept))
-
-
-def _progress_bar(total: int, initial: int, enabled: bool):
-    from tqdm import tqdm
-
-    return tqdm(total=total, initial=initial, disable=not enabled, unit="action", dynamic_ncols=True)
