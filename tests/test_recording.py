@@ -14,7 +14,7 @@ from test_hardware_realsense import SCALE, fake_rs
 from test_hardware_ur_arm import HOME, FakeControl, FakeReceive
 
 from stablegrasp.cli.main import main
-from stablegrasp.cli.real import frame_heightmap
+from stablegrasp.cli.real_recordings import frame_heightmap
 from stablegrasp.config import load_config
 from stablegrasp.geometry.heightmap import Intrinsics
 from stablegrasp.policy.agent import Agent, resolve_policy

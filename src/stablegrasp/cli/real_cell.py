@@ -1,0 +1,285 @@
+"""`stablegrasp real check|calibrate|run` on the devices of a real cell, and what the recordings share
+with them (:mod:`stablegrasp.cli.real_recordings`)."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+
+from stablegrasp.errors import UserError
+from stablegrasp.hardware.cell_config import CellConfig
+from stablegrasp.storage import write_json
+
+if TYPE_CHECKING:  # imported where used: `stablegrasp real check` should not wait for torch
+    from stablegrasp.geometry.heightmap import HeightmapGrid, Intrinsics, SurfaceBounds
+
+# Camera pose when capturing: OpenCV axes with the optical axis straight down, image x along world x.
+_LOOK_DOWN = np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]])
+
+
+def _hardware_errors_are_user_errors(func):
+    """Devices failing is not a bug: one line, exit 2 (HardwareError -> UserError)."""
+
+    def wrapped(args: argparse.Namespace) -> int:
+        from stablegrasp.hardware.errors import HardwareError
+
+        try:
+            return func(args)
+        except HardwareError as exc:
+            raise UserError(f"{type(exc).__name__}: {exc}") from None
+
+    return wrapped
+
+
+def _heightmap_png(path: Path, heightmap: np.ndarray, max_height_m: float) -> None:
+    """The heightmap, 4 pixels a cell; unknown cells grey."""
+    from stablegrasp.evaluation.media import colour_map, save_png
+
+    image = cv2.resize(colour_map(heightmap, 0.0, max_height_m, cv2.COLORMAP_VIRIDIS), None, fx=4, fy=4,
+                       interpolation=cv2.INTER_NEAREST)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save_png(path, image)
+
+
+def _heightmap(depth: np.ndarray, intrinsics: Intrinsics, world_T_camera: np.ndarray, grid: HeightmapGrid,
+               surface_z_m: float, bounds: SurfaceBounds | None, min_range_m: float | None = None) -> np.ndarray:
+    """The heightmap of a depth image (metres) taken from ``world_T_camera``, over the work surface
+    at ``surface_z_m`` within ``bounds``; a UserError for depth that is not in metres or holds
+    nothing. ``min_range_m``, for a camera looking straight down: nothing lies higher than its
+    height less this, so only the pixels that can see the box's column are back-projected."""
+    from stablegrasp.geometry.heightmap import check_depth_units, heightmap_from_depth
+
+    above = float(world_T_camera[2, 3]) - surface_z_m
+    check_depth_units(depth, max(above, 0.05))
+    top = None if min_range_m is None else max(above - min_range_m, 0.01)
+    return heightmap_from_depth(depth, intrinsics, world_T_camera, grid, surface_z_m, bounds, top)
+
+
+def _axis_on_surface(world_T_camera: np.ndarray, surface_z_m: float) -> tuple[float, float]:
+    """World (x, y) where the camera's optical axis meets the work surface (below the camera when
+    the axis runs parallel to it)."""
+    pose = world_T_camera
+    t = (surface_z_m - pose[2, 3]) / pose[2, 2] if abs(pose[2, 2]) > 1e-6 else 0.0
+    return float(pose[0, 3] + t * pose[0, 2]), float(pose[1, 3] + t * pose[1, 2])
+
+
+SURFACE_TOLERANCE_M = 0.005  # a fitted work surface further than this from surface_z_m: check the hand-eye
+SURFACE_TILT_DEG = 2.0  # or tilted more than this
+
+
+def _surface(depth: np.ndarray, intrinsics, world_T_camera: np.ndarray):
+    """The work surface fitted to a depth image's points in the frame ``world_T_camera`` maps to."""
+    from stablegrasp.geometry.heightmap import depth_to_world
+    from stablegrasp.geometry.plane import fit_plane
+
+    return fit_plane(depth_to_world(depth, intrinsics, world_T_camera), towards=world_T_camera[:3, 3])
+
+
+def _camera_line(camera) -> str:
+    c, intr = camera.info, camera.intrinsics
+    return (f"camera: {c.name} serial {c.serial}, firmware {c.firmware}, pyrealsense2 {c.sdk_version}, "
+            f"depth scale {c.depth_scale_m} m, {intr.width}x{intr.height} fx {intr.fx:.1f} fy {intr.fy:.1f}")
+
+
+def _check_camera(cfg: CellConfig, expected_m: float, out: Path) -> None:
+    """``real check --camera-only``: the camera alone, held about ``expected_m`` above the surface."""
+    from stablegrasp.geometry.heightmap import check_depth_units
+    from stablegrasp.hardware.realsense import RealSenseCamera
+
+    camera = RealSenseCamera(cfg.camera, lambda: np.eye(4), np.eye(4))
+    try:
+        print(_camera_line(camera))
+        depth = camera.capture()
+        check_depth_units(depth, expected_m)
+        surface = _surface(depth, camera.intrinsics, np.eye(4))
+        print(f"camera: {(depth > 0).mean() * 100:.1f}% valid depth; work surface {surface.offset * 1000:.1f} mm "
+              f"from the camera, optical axis {surface.tilt_deg([0, 0, 1]):.1f} deg off its normal, "
+              f"{surface.inlier_share * 100:.0f}% of the points on it, noise {surface.rms_m * 1000:.2f} mm rms")
+        out.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(out / "depth.png"), np.clip(depth * 1000, 0, 65535).astype(np.uint16))
+        print(f"saved {out / 'depth.png'} (mm)")
+    finally:
+        camera.stop()
+
+
+@_hardware_errors_are_user_errors
+def run_check(args: argparse.Namespace) -> int:
+    from stablegrasp.config import load_config
+    from stablegrasp.geometry.heightmap import HeightmapGrid
+    from stablegrasp.hardware.cell_config import load_cell_config
+    from stablegrasp.hardware.real_cell import open_cell
+
+    cfg = load_cell_config(args.config)
+    objects = load_config(cfg.objects)
+    if args.camera_only:
+        _check_camera(cfg, objects.camera.capture_height_m, args.out)
+        return 0
+    with open_cell(cfg, require_hand_eye=False) as cell:
+        info = cell.arm.info()
+        state = cell.arm.state()
+        print(f"arm: UR {cfg.robot.model} at {cfg.robot.ip}, controller {info.controller_version}, "
+              f"ur-rtde {info.ur_rtde_version}, mode {info.robot_mode}, safety {info.safety_mode}")
+        print(f"arm: joints {np.round(state.joints, 3).tolist()} rad, TCP {np.round(state.tcp_pose[:3, 3], 3).tolist()} m (world)")
+        g = cell.gripper.status()
+        print(f"gripper: Robotiq 2F-85 at {cfg.gripper_host}:{cfg.gripper.port}, activated {g.activated}, "
+              f"opening {g.opening_m * 1000:.1f} mm, object {g.object_detected}, fault {g.fault}")
+        print(_camera_line(cell.camera))
+        args.out.mkdir(parents=True, exist_ok=True)
+        depth = cell.camera.capture()
+        valid = depth > 0
+        print(f"camera: {valid.mean() * 100:.1f}% valid depth, median {np.median(depth[valid]) if valid.any() else 0:.3f} m")
+        if not cell.calibrated:
+            cv2.imwrite(str(args.out / "depth.png"), np.clip(depth * 1000, 0, 65535).astype(np.uint16))
+            print(f"no hand-eye file {cfg.path(cfg.hand_eye_file)} yet: saved {args.out / 'depth.png'} (mm), "
+                  "run `stablegrasp real calibrate` for heightmaps")
+            return 0
+        pose = cell.camera.pose()
+        centre = _axis_on_surface(pose, cfg.surface_z_m)
+        grid = HeightmapGrid(objects.heightmap, centre)
+        hm = _heightmap(depth, cell.camera.intrinsics, pose, grid, cfg.surface_z_m, cfg.surface_bounds)
+        _heightmap_png(args.out / "heightmap.png", hm, objects.entropy.max_height_m)
+        print(f"heightmap: centred at {np.round(centre, 3).tolist()} m, max {np.nanmax(hm, initial=0.0) * 1000:.1f} mm, "
+              f"{(np.nan_to_num(hm) > 0).mean() * 100:.1f}% occupied, {np.isnan(hm).mean() * 100:.1f}% unknown "
+              f"-> {args.out / 'heightmap.png'}")
+        # The surface as the hand-eye calibration places it: where the cell's settings say, and level.
+        surface = _surface(depth, cell.camera.intrinsics, pose)
+        height = -surface.offset / surface.normal[2] if abs(surface.normal[2]) > 1e-6 else float("inf")
+        tilt = surface.tilt_deg([0, 0, 1])
+        verdict = ("agrees with the hand-eye calibration"
+                   if abs(height - cfg.surface_z_m) <= SURFACE_TOLERANCE_M and tilt <= SURFACE_TILT_DEG
+                   else "DOES NOT agree: check the hand-eye calibration and surface_z_m")
+        print(f"work surface: fitted at z = {height * 1000:.1f} mm (surface_z_m {cfg.surface_z_m * 1000:.1f} mm), "
+              f"tilted {tilt:.1f} deg, noise {surface.rms_m * 1000:.2f} mm rms: {verdict}")
+    return 0
+
+
+@_hardware_errors_are_user_errors
+def run_calibrate(args: argparse.Namespace) -> int:
+    import yaml
+
+    from stablegrasp.hardware.cell_config import load_cell_config
+    from stablegrasp.hardware.handeye import calibrate_views, load_views, save_hand_eye, save_views
+
+    cfg = load_cell_config(args.config)
+    if args.recorded:
+        camera_matrix, distortion, images, flanges = load_views(args.recorded)
+    else:
+        from stablegrasp.hardware.real_cell import open_cell
+
+        poses_path = cfg.path(cfg.calibration.poses_file)
+        if not poses_path.is_file():
+            raise UserError(f"calibration poses file not found: {poses_path} (a YAML list of 6 joint angles per pose)")
+        try:
+            joints = np.asarray(yaml.safe_load(poses_path.read_text()), dtype=float)
+        except (yaml.YAMLError, TypeError, ValueError):
+            joints = np.empty(0)
+        if joints.ndim != 2 or joints.shape[1] != 6:
+            raise UserError(f"{poses_path}: expected a list of poses, 6 joint angles (radians) each")
+        # Checked before any device opens: the arm is about to visit every one of them.
+        for i, q in enumerate(joints):
+            if not cfg.robot.within_joint_limits(q):  # NaN is never within
+                raise UserError(f"{poses_path}: pose {i + 1} {q.tolist()} lies outside robot.joint_lower/joint_upper")
+        images, flanges = [], []
+        with open_cell(cfg, require_hand_eye=False) as cell:
+            for i, q in enumerate(joints):
+                cell.arm.move_joints(q[None])
+                cell.arm.wait(0.5)  # let the arm settle before the exposure
+                images.append(cell.camera.capture_image())
+                flanges.append(cell.arm.flange_pose())
+                print(f"view {i + 1}/{len(joints)} recorded")
+            camera_matrix, distortion = cell.camera.intrinsics.matrix(), cell.camera.distortion
+        print(f"views saved to {save_views(args.out, camera_matrix, distortion, images, flanges)}")
+    result, used = calibrate_views(cfg.calibration.board, camera_matrix, distortion, images, flanges,
+                                   cfg.calibration.min_views, args.method)
+    path = cfg.path(cfg.hand_eye_file)
+    save_hand_eye(path, result, len(used))
+    print(f"hand-eye ({result.method}, {len(used)} of {len(images)} views): camera at "
+          f"{np.round(result.flange_T_camera[:3, 3] * 1000, 1).tolist()} mm on the flange; board spread "
+          f"{result.rms_mm:.2f} mm / {result.rms_deg:.3f} deg RMS -> {path}")
+    return 0
+
+
+def _view_joints(arm, cfg, objects, flange_T_camera: np.ndarray, centre: tuple[float, float]) -> np.ndarray:
+    """Joints that put the wrist camera capture_height_m above ``centre``, looking straight down."""
+    world_T_camera = np.eye(4)
+    world_T_camera[:3, :3] = _LOOK_DOWN
+    world_T_camera[:3, 3] = (*centre, cfg.surface_z_m + objects.camera.capture_height_m)
+    world_T_tcp = world_T_camera @ np.linalg.inv(flange_T_camera) @ arm.flange_T_tcp
+    return arm.inverse_kinematics(world_T_tcp)
+
+
+@_hardware_errors_are_user_errors
+def run_demo(args: argparse.Namespace) -> int:
+    from stablegrasp.cli.decision import decide, describe, recorded, save_decision_image
+    from stablegrasp.config import load_config
+    from stablegrasp.geometry.heightmap import HeightmapGrid
+    from stablegrasp.hardware.cell_config import load_cell_config, pose_matrix
+    from stablegrasp.hardware.dry_run import DryRunArm
+    from stablegrasp.hardware.handeye import load_hand_eye
+    from stablegrasp.hardware.real_cell import open_cell
+    from stablegrasp.policy.agent import Agent, resolve_policy
+    from stablegrasp.primitive import Primitive
+    from stablegrasp.world import primitives
+
+    if args.config is None:
+        raise UserError("give the cell's settings, --config cell.yaml (or decide on a recording: --replay DIR)")
+    cfg = load_cell_config(args.config)
+    objects = load_config(cfg.objects)
+    centre = tuple(args.target_xy) if args.target_xy else (0.0, 0.0)
+    lo, hi = cfg.robot.workspace_min, cfg.robot.workspace_max
+    if not all(np.isfinite(centre)) or not (lo[0] <= centre[0] <= hi[0] and lo[1] <= centre[1] <= hi[1]):
+        raise UserError(f"--target-xy {list(centre)} must be finite and inside the workspace's x, y "
+                        f"({lo[0]}..{hi[0]}, {lo[1]}..{hi[1]} m); nothing was opened")
+    from stablegrasp.storage import check_output
+
+    check_output(args.out, "--out", folder=True)
+    agent = Agent.load(resolve_policy(args.policy, objects.name, args.method), objects)
+    flange_T_camera = load_hand_eye(cfg.path(cfg.hand_eye_file))
+    args.out.mkdir(parents=True, exist_ok=True)
+    steps = []
+    with open_cell(cfg) as cell:
+        arm = DryRunArm(cell.arm) if args.dry_run else cell.arm
+        grid = HeightmapGrid(objects.heightmap, centre)
+        budget = 1 if args.dry_run else objects.action_budget  # a dry run changes nothing: one decision
+        held = False
+        p = objects.primitive
+        for step in range(budget):
+            arm.move_joints(_view_joints(arm, cfg, objects, flange_T_camera, centre)[None])
+            # A dry run captures from where the arm really is (it never moved): start it at the view pose.
+            camera = cell.camera
+            hm = _heightmap(camera.capture(), camera.intrinsics, camera.pose(), grid, cfg.surface_z_m,
+                            cfg.surface_bounds, objects.camera.min_range_m)
+            action, (x, y, z, yaw) = decide(agent, hm, grid, cfg.surface_z_m, cfg.surface_bounds)
+            decision = recorded(action, (x, y, z, yaw))
+            save_decision_image(args.out / f"decision_{step:02d}.png", agent, hm, action)
+            print(f"step {step}: {describe(decision, agent.rule.threshold)}")
+            if action.decision.primitive == Primitive.GRASP:
+                result = primitives.grasp(arm, x, y, z, yaw, p)
+            else:
+                result = primitives.push(arm, x, y, z, yaw, p)
+            if result.refused:
+                print(f"step {step}: {decision.primitive} refused before moving: {result.refused}")
+            held = decision.primitive == "grasp" and result.object_detected and arm.state().object_detected
+            steps.append({"step": step, "primitive": decision.primitive, "entropy": action.entropy,
+                          "pose": [x, y, z, yaw], "refused": result.refused, "held": held})
+            if held:
+                place = pose_matrix(cfg.robot.place_pose)
+                primitives.place(arm, place[0, 3], place[1, 3], place[2, 3], p)
+                print(f"step {step}: target held and placed")
+                break
+        report = {"dry_run": args.dry_run, "target_xy": centre, "success": held, "actions": len(steps), "steps": steps}
+        if isinstance(arm, DryRunArm):
+            report["motions"] = arm.motions
+    write_json(args.out / "run.json", report)
+    print(f"{'dry run' if args.dry_run else 'run'}: {len(steps)} action(s), target held: {held} -> {args.out / 'run.json'}")
+    return 0
+
+
+def _check_target_xy(target_xy: Sequence[float] | None) -> None:
+    if target_xy is not None and not all(np.isfinite(target_xy)):
+        raise UserError(f"--target-xy {target_xy} must be finite (world metres)")
