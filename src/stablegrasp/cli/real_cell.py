@@ -224,19 +224,14 @@ def run_demo(args: argparse.Namespace) -> int:
     from stablegrasp.hardware.real_cell import open_cell
     from stablegrasp.policy.agent import Agent, resolve_policy
     from stablegrasp.primitive import Primitive
+    from stablegrasp.storage import check_output
     from stablegrasp.world import primitives
 
     if args.config is None:
         raise UserError("give the cell's settings, --config cell.yaml (or decide on a recording: --replay DIR)")
     cfg = load_cell_config(args.config)
     objects = load_config(cfg.objects)
-    centre = tuple(args.target_xy) if args.target_xy else (0.0, 0.0)
-    lo, hi = cfg.robot.workspace_min, cfg.robot.workspace_max
-    if not all(np.isfinite(centre)) or not (lo[0] <= centre[0] <= hi[0] and lo[1] <= centre[1] <= hi[1]):
-        raise UserError(f"--target-xy {list(centre)} must be finite and inside the workspace's x, y "
-                        f"({lo[0]}..{hi[0]}, {lo[1]}..{hi[1]} m); nothing was opened")
-    from stablegrasp.storage import check_output
-
+    centre = _target_centre(args.target_xy, cfg)
     check_output(args.out, "--out", folder=True)
     agent = Agent.load(resolve_policy(args.policy, objects.name, args.method), objects)
     flange_T_camera = load_hand_eye(cfg.path(cfg.hand_eye_file))
@@ -258,10 +253,8 @@ def run_demo(args: argparse.Namespace) -> int:
             decision = recorded(action, (x, y, z, yaw))
             save_decision_image(args.out / f"decision_{step:02d}.png", agent, hm, action)
             print(f"step {step}: {describe(decision, agent.rule.threshold)}")
-            if action.decision.primitive == Primitive.GRASP:
-                result = primitives.grasp(arm, x, y, z, yaw, p)
-            else:
-                result = primitives.push(arm, x, y, z, yaw, p)
+            run = primitives.grasp if action.decision.primitive == Primitive.GRASP else primitives.push
+            result = run(arm, x, y, z, yaw, p)
             if result.refused:
                 print(f"step {step}: {decision.primitive} refused before moving: {result.refused}")
             held = decision.primitive == "grasp" and result.object_detected and arm.state().object_detected
@@ -278,6 +271,17 @@ def run_demo(args: argparse.Namespace) -> int:
     write_json(args.out / "run.json", report)
     print(f"{'dry run' if args.dry_run else 'run'}: {len(steps)} action(s), target held: {held} -> {args.out / 'run.json'}")
     return 0
+
+
+def _target_centre(target_xy: Sequence[float] | None, cfg: CellConfig) -> tuple[float, float]:
+    """The heightmap's centre for ``real run``: ``--target-xy`` (default the origin), finite and inside the
+    workspace's x, y; checked before any device opens."""
+    centre = (float(target_xy[0]), float(target_xy[1])) if target_xy else (0.0, 0.0)
+    lo, hi = cfg.robot.workspace_min, cfg.robot.workspace_max
+    if not all(np.isfinite(centre)) or not (lo[0] <= centre[0] <= hi[0] and lo[1] <= centre[1] <= hi[1]):
+        raise UserError(f"--target-xy {list(centre)} must be finite and inside the workspace's x, y "
+                        f"({lo[0]}..{hi[0]}, {lo[1]}..{hi[1]} m); nothing was opened")
+    return centre
 
 
 def _check_target_xy(target_xy: Sequence[float] | None) -> None:
