@@ -28,8 +28,6 @@ def bench_planning(args: argparse.Namespace) -> dict[str, Any]:
     from stablegrasp.errors import UserError
     from stablegrasp.planning.motion import plan_joint_path
     from stablegrasp.planning.validity import CollisionChecker
-    from stablegrasp.world import cell as cell_layout
-    from stablegrasp.world.primitives import top_down_pose
     from stablegrasp.world.scenes import make_scene
     from stablegrasp.world.sim import SimCell
 
@@ -48,12 +46,7 @@ def bench_planning(args: argparse.Namespace) -> dict[str, Any]:
         tops = [(o.pose[0, 3], o.pose[1, 3], _top(cell, o.id)) for o in cell.objects()]
         q = cell.arm.joints()
         for k in range(PAIRS_PER_SCENE):
-            if k % 3 == 2:
-                x, y, top = *cell_layout.DROP_ZONE_XY, cell_layout.DROP_ZONE_WALL_M
-            else:
-                x, y, top = tops[rng.integers(len(tops))]
-            pose = top_down_pose(x, y, top + rng.uniform(*HOVER_M), rng.uniform(-np.pi, np.pi))
-            goal = cell.arm.kin.ik(pose, q)
+            goal = cell.arm.kin.ik(_goal_pose(k, tops, rng), q)
             if goal is None or not checker.is_valid(goal):
                 infeasible += 1
                 continue
@@ -84,6 +77,19 @@ def bench_planning(args: argparse.Namespace) -> dict[str, Any]:
         "goals": {"planning_ms_median": 100.0},
         "settings": config_to_dict(cfg),
     }
+
+
+def _goal_pose(k: int, tops: list[tuple[float, float, float]], rng: np.random.Generator) -> np.ndarray:
+    """The k-th goal of a scene: every third above the drop zone, the others above a random object's top,
+    hovering HOVER_M above it at a random yaw (world_T_tcp)."""
+    from stablegrasp.world import cell as cell_layout
+    from stablegrasp.world.primitives import top_down_pose
+
+    if k % 3 == 2:
+        x, y, top = *cell_layout.DROP_ZONE_XY, cell_layout.DROP_ZONE_WALL_M
+    else:
+        x, y, top = tops[rng.integers(len(tops))]
+    return top_down_pose(x, y, top + rng.uniform(*HOVER_M), rng.uniform(-np.pi, np.pi))
 
 
 def _top(cell, object_id: int) -> float:
