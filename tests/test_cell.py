@@ -152,11 +152,11 @@ def test_straight_tool_lines_stay_within_two_tenths_of_a_millimetre(cell: SimCel
 
 
 def test_a_cell_without_robot_visuals_has_the_same_robot_dynamics() -> None:
-    from stablegrasp.world import cell as cellmod
+    from stablegrasp.world.cell_index import compile_cell
 
     cfg = load_config("suspension")
-    full, _ = cellmod.compile_cell(cfg, ())
-    bare, _ = cellmod.compile_cell(cfg, (), robot_visuals=False)
+    full, _ = compile_cell(cfg, ())
+    bare, _ = compile_cell(cfg, (), robot_visuals=False)
     assert bare.nmeshface < full.nmeshface / 2
     for field in ("body_mass", "body_inertia", "body_ipos", "body_iquat", "dof_armature", "jnt_range"):
         assert np.array_equal(getattr(full, field), getattr(bare, field)), field

@@ -23,7 +23,8 @@ import mujoco
 import numpy as np
 
 from stablegrasp.interfaces import ArmState
-from stablegrasp.world.cell import TIMESTEP_S, CellIndex
+from stablegrasp.world.cell import TIMESTEP_S
+from stablegrasp.world.cell_index import CellIndex
 from stablegrasp.world.kinematics import LINEAR_STEP_M, LINEAR_STEP_RAD, Kinematics, pose_matrix, workspace_reason
 
 TOOL_SPEED_M_S = 0.50  # simulated tool speed

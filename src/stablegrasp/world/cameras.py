@@ -23,7 +23,8 @@ import numpy as np
 
 from stablegrasp.config import CameraConfig
 from stablegrasp.geometry.heightmap import Intrinsics, pixels_seeing
-from stablegrasp.world.cell import SIDE_CAMERA_SIZE, CellIndex, side_intrinsics
+from stablegrasp.world.cell import SIDE_CAMERA_SIZE, side_intrinsics
+from stablegrasp.world.cell_index import CellIndex
 
 _MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
 COLLISION_GROUP = 3  # Menagerie robots and world.objects.mjcf put collision-only twins here

@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 import ur_analytic_ik
 
-from stablegrasp.world.cell import CellIndex
+from stablegrasp.world.cell_index import CellIndex
 
 WORKSPACE_MIN = np.array([-0.42, -0.45, -0.02])  # TCP box, world metres
 WORKSPACE_MAX = np.array([0.42, 0.75, 0.80])

@@ -21,7 +21,7 @@ from stablegrasp.config import ObjectSetConfig
 from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import HeightmapGrid, Intrinsics, heightmap_from_depth
 from stablegrasp.interfaces import ObjectState
-from stablegrasp.world import cell, primitives
+from stablegrasp.world import cell, cell_index, primitives
 from stablegrasp.world.arm import SimArm
 from stablegrasp.world.cameras import COLLISION_GROUP, SideCamera, WristDepthCamera
 from stablegrasp.world.objects.model import Placement, Scene
@@ -60,7 +60,7 @@ class SimCell:
         self._intrinsics = cell.wrist_intrinsics(cfg)
         self._scene: Scene | None = None
         self._side: SideCamera | None = None
-        self._build((), *cell.compile_cell(cfg, (), robot_visuals=render_side))
+        self._build((), *cell_index.compile_cell(cfg, (), robot_visuals=render_side))
 
     # ---- scene
     def load_scene(self, scene: Scene, settled: tuple[mujoco.MjModel, np.ndarray] | None = None) -> None:
@@ -72,10 +72,10 @@ class SimCell:
         simulated. That model becomes this cell's.
         """
         if settled is None:
-            model, index = cell.compile_cell(self.cfg, scene.objects, robot_visuals=self.robot_visuals)
+            model, index = cell_index.compile_cell(self.cfg, scene.objects, robot_visuals=self.robot_visuals)
             state = self._rest_state(model, index, scene.settle)
         else:
-            (model, state), index = settled, cell.CellIndex.of(settled[0], [p.id for p in scene.objects])
+            (model, state), index = settled, cell_index.CellIndex.of(settled[0], [p.id for p in scene.objects])
         self._build(scene.objects, model, index)
         self._scene = scene
         mujoco.mj_setState(self.model, self.data, state, SETTLED_STATE)
@@ -85,24 +85,24 @@ class SimCell:
         """The data's SETTLED_STATE; right after load_scene, the state the scene came to rest in."""
         return _settled_state(self.model, self.data)
 
-    def _rest_state(self, model: mujoco.MjModel, index: cell.CellIndex, settle: bool) -> np.ndarray:
+    def _rest_state(self, model: mujoco.MjModel, index: cell_index.CellIndex, settle: bool) -> np.ndarray:
         """SETTLED_STATE of the cell at its placements with the arm at home, after settle_s of letting
         the objects fall and come to rest (the arm holding still), velocities then zeroed. A scratch
         MjData: a data that slept keeps caches of its sleeping bodies that no saved state can restore."""
         data = mujoco.MjData(model)
-        cell.reset_robot(model, data, index)
+        cell_index.reset_robot(model, data, index)
         if settle:
             mujoco.mj_step(model, data, nstep=round(self.cfg.scene.settle_s / cell.TIMESTEP_S))
             data.qvel[:] = 0.0
         return _settled_state(model, data)
 
-    def _build(self, placements: Sequence[Placement], model: mujoco.MjModel, index: cell.CellIndex) -> None:
+    def _build(self, placements: Sequence[Placement], model: mujoco.MjModel, index: cell_index.CellIndex) -> None:
         """The cell of this compiled model with the arm at home."""
         if self._side is not None:
             self._side.close()
         self.model, self.index = model, index
         self.data = mujoco.MjData(self.model)
-        cell.reset_robot(self.model, self.data, self.index)
+        cell_index.reset_robot(self.model, self.data, self.index)
         self.arm = SimArm(self.model, self.data, self.index)
         self.home = self.arm.joints()
         self.camera = WristDepthCamera(self.model, self.data, self.index, self.cfg.camera, self._intrinsics)
