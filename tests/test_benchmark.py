@@ -58,3 +58,17 @@ def test_a_benchmark_run_draws_its_greedy_curve_on_its_own_seeds(tmp_path):
     assert all(p["episodes"] == 3 and p["seeds"] == f"{CURVE_SEED_BASE}..{CURVE_SEED_BASE + 2}" for p in row["greedy_curve"])
     assert results["sets"]["suspension"]["eval_every"] == 2
     assert (tmp_path / "suspension" / "greedy_curves.png").stat().st_size > 0
+
+
+def test_quick_runs_every_stage_on_budgets_of_minutes(tmp_path, monkeypatch):
+    from stablegrasp.cli.main import main
+    from stablegrasp.evaluation import benchmark
+
+    calls = []
+    monkeypatch.setattr(benchmark, "run_benchmark", lambda *a, **kw: calls.append(kw))
+    (tmp_path / "bench").mkdir()
+    (tmp_path / "bench" / "results.md").write_text("table\n")
+    assert main(["benchmark", "--quick", "--out", str(tmp_path / "bench"), "--objects", "teeth", "--variants", "vpg",
+                 "--workers", "0", "--steps", "5000"]) == 0
+    kw = calls[0]
+    assert (kw["steps"], kw["episodes"], kw["eval_every"], kw["eval_episodes"]) == (40, 4, 20, 4)

@@ -41,7 +41,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--eval-episodes", type=int, default=50, metavar="M", help="scenes per greedy-curve point (default 50)")
     p.add_argument("--until-converged", action="store_true",
                    help="train each run until its greedy curve converges (--steps is the cap)")
+    p.add_argument("--quick", action="store_true",
+                   help="a smoke run in minutes: " + ", ".join(f"--{k.replace('_', '-')} {v}" for k, v in QUICK.items()))
     p.set_defaults(func=run)
+
+
+# `--quick`: every stage of the benchmark (training with a greedy curve, evaluation, tables, plots) on
+# budgets that say nothing about learning; for checking a checkout or a cluster, not for results.
+QUICK = {"steps": 40, "episodes": 4, "eval_every": 20, "eval_episodes": 4}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -54,6 +61,9 @@ def run(args: argparse.Namespace) -> int:
     from stablegrasp.cluster import check_workers, ray_session
     from stablegrasp.method import Method
 
+    if args.quick:
+        for key, value in QUICK.items():
+            setattr(args, key, value)
     variants = [Method.from_variant(v) for v in dict.fromkeys(args.variants)]  # an unknown name: UserError
     check_budget(args.steps, args.seed)
     if args.episodes <= 0:
