@@ -102,12 +102,12 @@ def _check_in_view(xy: tuple[float, float], surface_z_m: float, intrinsics: Intr
                    where: str) -> None:
     """UserError unless world (x, y) on the work surface lies in the camera's image: a heightmap
     centred off the image would hold nothing the camera saw."""
-    p = np.linalg.solve(world_T_camera, [xy[0], xy[1], surface_z_m, 1.0])  # camera frame, metres
+    from stablegrasp.geometry.heightmap import project_to_image
+
+    (u,), (v,), (z,) = project_to_image(np.array([xy[0], xy[1], surface_z_m]), intrinsics, world_T_camera)
     at = f"({xy[0]:.3f}, {xy[1]:.3f}) m"
-    if p[2] <= 0:
+    if z <= 0:
         raise UserError(f"{where}: the heightmap's centre {at} lies behind the camera")
-    u = intrinsics.fx * p[0] / p[2] + intrinsics.cx
-    v = intrinsics.fy * p[1] / p[2] + intrinsics.cy
     if not (-0.5 <= u < intrinsics.width - 0.5 and -0.5 <= v < intrinsics.height - 0.5):
         raise UserError(f"{where}: the heightmap's centre {at} is outside the camera's view (pixel "
                         f"({u:.0f}, {v:.0f}) of {intrinsics.width}x{intrinsics.height}): nothing around it was seen")

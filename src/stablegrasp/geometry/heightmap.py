@@ -95,17 +95,26 @@ def depth_to_world(depth: np.ndarray, intrinsics: Intrinsics, world_T_camera: np
     return points
 
 
+def project_to_image(points_world: np.ndarray, intrinsics: Intrinsics,
+                     world_T_camera: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(u, v, z) of world points (K, 3): image column and row (pixel centres at integers) and depth
+    along the optical axis, metres; u and v mean nothing where z <= 0 (behind the camera)."""
+    camera_T_world = np.linalg.inv(world_T_camera)
+    p = np.atleast_2d(points_world) @ camera_T_world[:3, :3].T + camera_T_world[:3, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = intrinsics.fx * p[:, 0] / p[:, 2] + intrinsics.cx
+        v = intrinsics.fy * p[:, 1] / p[:, 2] + intrinsics.cy
+    return u, v, p[:, 2]
+
+
 def pixels_seeing(points_world: np.ndarray, intrinsics: Intrinsics, world_T_camera: np.ndarray,
                   margin_px: int = 2) -> tuple[slice, slice]:
     """The pixel rectangle (rows, cols) that sees every point of the convex hull of world points (K, 3),
     widened by ``margin_px``; the whole image when a point lies behind the camera."""
-    camera_T_world = np.linalg.inv(world_T_camera)
-    p = points_world @ camera_T_world[:3, :3].T + camera_T_world[:3, 3]
+    u, v, z = project_to_image(points_world, intrinsics, world_T_camera)
     h, w = intrinsics.height, intrinsics.width
-    if np.any(p[:, 2] <= 1e-6):
+    if np.any(z <= 1e-6):
         return slice(0, h), slice(0, w)
-    u = intrinsics.fx * p[:, 0] / p[:, 2] + intrinsics.cx
-    v = intrinsics.fy * p[:, 1] / p[:, 2] + intrinsics.cy
     c0, c1 = max(0, int(np.floor(u.min())) - margin_px), min(w, int(np.ceil(u.max())) + 1 + margin_px)
     r0, r1 = max(0, int(np.floor(v.min())) - margin_px), min(h, int(np.ceil(v.max())) + 1 + margin_px)
     return slice(r0, max(r0, r1)), slice(c0, max(c0, c1))
