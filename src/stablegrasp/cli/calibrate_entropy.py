@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from stablegrasp.cli.checks import check_range
 from stablegrasp.config import load_config
-from stablegrasp.errors import UserError
 from stablegrasp.storage import check_output, write_json
 
 CALIBRATION_SEED_BASE = 900_000
@@ -96,8 +96,7 @@ def _text_histogram(alone: np.ndarray, clutter: np.ndarray, bins: int = 12) -> l
 
 
 def run(args: argparse.Namespace) -> int:
-    if not 2 <= args.scenes <= MAX_SCENES:
-        raise UserError(f"--scenes must be 2..{MAX_SCENES}, not {args.scenes}")
+    check_range("--scenes", args.scenes, 2, MAX_SCENES)
     check_output(args.out, "--out")
     check_output(args.json, "--json")
     cfg = load_config(args.objects, args.set)

@@ -8,15 +8,19 @@ MAX_STEPS = 100_000_000  # about four months of actions at 10 a second
 MAX_SEED = 2**32 - 1  # numpy's and torch's usual seed range
 
 
+def check_range(flag: str, value: int, low: int, high: int) -> None:
+    """A count or seed given on the command line: ``low``..``high`` inclusive."""
+    if not low <= value <= high:
+        raise UserError(f"{flag} must be {low}..{high}, not {value}")
+
+
 def check_seed(seed: int) -> None:
-    if not 0 <= seed <= MAX_SEED:
-        raise UserError(f"--seed must be 0..{MAX_SEED}, not {seed}")
+    check_range("--seed", seed, 0, MAX_SEED)
 
 
 def check_budget(steps: int, seed: int) -> None:
     """A training budget and seed (train and benchmark)."""
-    if not 0 < steps <= MAX_STEPS:
-        raise UserError(f"--steps must be 1..{MAX_STEPS}, not {steps}")
+    check_range("--steps", steps, 1, MAX_STEPS)
     check_seed(seed)
 
 
@@ -24,7 +28,6 @@ def check_greedy_curve(eval_every: int, episodes: int, until_converged: bool) ->
     """A greedy curve's settings (train and benchmark)."""
     if eval_every < 0:
         raise UserError(f"--eval-every must be >= 0 actions, not {eval_every}")
-    if not 1 <= episodes <= 10_000:
-        raise UserError(f"--eval-episodes must be 1..10000, not {episodes}")
+    check_range("--eval-episodes", episodes, 1, 10_000)
     if until_converged and eval_every == 0:
         raise UserError("--until-converged needs a greedy curve: give --eval-every N")

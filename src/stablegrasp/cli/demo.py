@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stablegrasp.cli.checks import check_seed
+from stablegrasp.cli.checks import check_range, check_seed
 from stablegrasp.errors import UserError
 
 MAX_TARGETS = 100  # more than any scene holds
@@ -51,8 +51,7 @@ def run(args: argparse.Namespace) -> int:
     from stablegrasp.world.scenes import make_scene
     from stablegrasp.world.sim import SimCell
 
-    if not 1 <= args.targets <= MAX_TARGETS:
-        raise UserError(f"--targets must be 1..{MAX_TARGETS}, not {args.targets}")
+    check_range("--targets", args.targets, 1, MAX_TARGETS)
     check_seed(args.seed)
     check_output(args.out, "--out", folder=True)
     check_output(args.json, "--json")

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, NoReturn
 
 import numpy as np
 
+from stablegrasp.cli.checks import check_range
 from stablegrasp.cli.real_cell import (
     _axis_on_surface,
     _camera_line,
@@ -63,8 +64,7 @@ def run_record(args: argparse.Namespace) -> int:
     from stablegrasp.storage import check_output
 
     cfg = load_cell_config(args.config)
-    if not 1 <= args.frames <= MAX_FRAMES:
-        raise UserError(f"--frames must be 1..{MAX_FRAMES}, not {args.frames}")
+    check_range("--frames", args.frames, 1, MAX_FRAMES)
     _check_target_xy(args.target_xy)
     check_output(args.out, "--out", folder=True)
     RecordingWriter.check_new(args.out)
