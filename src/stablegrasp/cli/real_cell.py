@@ -46,6 +46,11 @@ def _heightmap_png(path: Path, heightmap: np.ndarray, max_height_m: float) -> No
     save_png(path, image)
 
 
+def _depth_png(path: Path, depth: np.ndarray) -> None:
+    """A depth image (metres) as a 16-bit PNG in millimetres, as the RealSense tools write it."""
+    cv2.imwrite(str(path), np.clip(depth * 1000, 0, 65535).astype(np.uint16))
+
+
 def _heightmap(depth: np.ndarray, intrinsics: Intrinsics, world_T_camera: np.ndarray, grid: HeightmapGrid,
                surface_z_m: float, bounds: SurfaceBounds | None, min_range_m: float | None = None) -> np.ndarray:
     """The heightmap of a depth image (metres) taken from ``world_T_camera``, over the work surface
@@ -101,7 +106,7 @@ def _check_camera(cfg: CellConfig, expected_m: float, out: Path) -> None:
               f"from the camera, optical axis {surface.tilt_deg([0, 0, 1]):.1f} deg off its normal, "
               f"{surface.inlier_share * 100:.0f}% of the points on it, noise {surface.rms_m * 1000:.2f} mm rms")
         out.mkdir(parents=True, exist_ok=True)
-        cv2.imwrite(str(out / "depth.png"), np.clip(depth * 1000, 0, 65535).astype(np.uint16))
+        _depth_png(out / "depth.png", depth)
         print(f"saved {out / 'depth.png'} (mm)")
     finally:
         camera.stop()
@@ -134,7 +139,7 @@ def run_check(args: argparse.Namespace) -> int:
         valid = depth > 0
         print(f"camera: {valid.mean() * 100:.1f}% valid depth, median {np.median(depth[valid]) if valid.any() else 0:.3f} m")
         if not cell.calibrated:
-            cv2.imwrite(str(args.out / "depth.png"), np.clip(depth * 1000, 0, 65535).astype(np.uint16))
+            _depth_png(args.out / "depth.png", depth)
             print(f"no hand-eye file {cfg.path(cfg.hand_eye_file)} yet: saved {args.out / 'depth.png'} (mm), "
                   "run `stablegrasp real calibrate` for heightmaps")
             return 0
