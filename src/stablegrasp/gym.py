@@ -72,11 +72,7 @@ def make_env(objects: str, *, method: str = "ours", depth_noise: str | None = No
     """The registered env of an object set (or a settings file, :func:`stablegrasp.config.load_config`):
     rewards of ``method`` (ours, with the stability term, or vpg), wrist depth through the noise model
     ``depth_noise`` (l515, d435; None: perfect depth), scenes of ``phase`` (clutter or alone)."""
-    if depth_noise is not None:
-        from stablegrasp.world.depth_noise import MODELS  # OpenCV: only when noise is asked for
-
-        if depth_noise not in MODELS:
-            raise ValueError(f"unknown depth_noise {depth_noise!r}; choose one of {', '.join(MODELS)} or None")
+    noise = named_depth_noise(depth_noise)  # an unknown name: ValueError, before anything is built
     cfg = load_config(objects)
-    env = GraspEnv(cfg, reward=make_reward(Method(method), cfg.reward), phase=phase, depth_noise=named_depth_noise(depth_noise))
+    env = GraspEnv(cfg, reward=make_reward(Method(method), cfg.reward), phase=phase, depth_noise=noise)
     return TargetGrasp(env)

@@ -47,11 +47,14 @@ SceneFactory = Callable[[ObjectSetConfig, int, str], Scene]
 
 
 def named_depth_noise(name: str | None) -> DepthNoise | None:
-    """The depth noise model of :mod:`stablegrasp.world.depth_noise` by name (l515, d435), or None."""
+    """The depth noise model of :mod:`stablegrasp.world.depth_noise` by name (l515, d435), or None;
+    a ValueError for another name, now rather than at the first capture."""
     if name is None:
         return None
-    from stablegrasp.world.depth_noise import apply_depth_noise
+    from stablegrasp.world.depth_noise import MODELS, apply_depth_noise  # OpenCV: only when noise is asked for
 
+    if name not in MODELS:
+        raise ValueError(f"unknown depth_noise {name!r}; choose one of {', '.join(MODELS)} or None")
     return lambda depth, rng: apply_depth_noise(depth, rng, name)
 
 
