@@ -28,6 +28,7 @@ from stablegrasp.errors import UserError
 MAX_HEIGHTMAP_PIXELS = 512
 
 OBJECT_SETS = ("suspension", "teeth", "ycb", "blocks")
+MAX_SEED = 2**32 - 1  # of a run or a scene: numpy's and torch's usual seed range
 
 
 @dataclass(frozen=True)

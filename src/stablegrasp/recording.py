@@ -49,18 +49,18 @@ from typing import Any
 import cv2
 import numpy as np
 
-from stablegrasp.config import OBJECT_SETS
+from stablegrasp.config import MAX_SEED, OBJECT_SETS
 from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import Intrinsics, SurfaceBounds
+from stablegrasp.primitive import Primitive
 from stablegrasp.storage import atomic_write, write_json
 
 FORMAT = "stablegrasp-recording"
 VERSION = 1
 INDEX = "recording.json"
 MAX_PIXELS = 8192  # per side, as the simulated camera's settings allow
-MAX_SEED = 2**32 - 1
 RIGID_TOLERANCE = 1e-3  # a pose's rotation may be this far from orthonormal (rounding of a calibration)
-PRIMITIVES = ("grasp", "push")
+PRIMITIVES = tuple(p.name.lower() for p in Primitive)  # as decisions are written
 
 
 @dataclass(frozen=True)

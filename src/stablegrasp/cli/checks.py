@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
+from stablegrasp.config import MAX_SEED
 from stablegrasp.errors import UserError
 
 MAX_STEPS = 100_000_000  # about four months of actions at 10 a second
-MAX_SEED = 2**32 - 1  # numpy's and torch's usual seed range
 
 
 def check_range(flag: str, value: int, low: int, high: int) -> None:
