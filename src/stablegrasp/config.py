@@ -26,6 +26,7 @@ import yaml
 from stablegrasp.errors import UserError
 
 MAX_HEIGHTMAP_PIXELS = 512
+MAX_CAMERA_PIXELS = 8192  # per side of a depth image
 
 OBJECT_SETS = ("suspension", "teeth", "ycb", "blocks")
 MAX_SEED = 2**32 - 1  # of a run or a scene: numpy's and torch's usual seed range
@@ -104,8 +105,8 @@ class CameraConfig:
         for name in ("hfov_deg", "vfov_deg"):
             if getattr(self, name) >= 170:
                 raise UserError(f"camera.{name} must be < 170 degrees for a pinhole camera, not {getattr(self, name)}")
-        if max(self.width, self.height) > 8192:
-            raise UserError(f"camera.width and camera.height must be at most 8192 pixels")
+        if max(self.width, self.height) > MAX_CAMERA_PIXELS:
+            raise UserError(f"camera.width and camera.height must be at most {MAX_CAMERA_PIXELS} pixels")
 
 
 @dataclass(frozen=True)

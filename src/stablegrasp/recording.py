@@ -49,7 +49,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from stablegrasp.config import MAX_SEED, OBJECT_SETS
+from stablegrasp.config import MAX_CAMERA_PIXELS, MAX_SEED, OBJECT_SETS
 from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import Intrinsics, SurfaceBounds
 from stablegrasp.primitive import Primitive
@@ -58,7 +58,6 @@ from stablegrasp.storage import atomic_write, write_json
 FORMAT = "stablegrasp-recording"
 VERSION = 1
 INDEX = "recording.json"
-MAX_PIXELS = 8192  # per side, as the simulated camera's settings allow
 RIGID_TOLERANCE = 1e-3  # a pose's rotation may be this far from orthonormal (rounding of a calibration)
 PRIMITIVES = tuple(p.name.lower() for p in Primitive)  # as decisions are written
 
@@ -260,7 +259,7 @@ def _header(raw: Any, where: str) -> Header:
     if not isinstance(doc["source"], dict):
         raise UserError(f"{where}: source must be a mapping")
     intr = _mapping(doc["intrinsics"], f"{where}: intrinsics", {"width", "height", "fx", "fy", "cx", "cy"})
-    size = [_integer(intr[k], f"{where}: intrinsics.{k}", 1, MAX_PIXELS) for k in ("width", "height")]
+    size = [_integer(intr[k], f"{where}: intrinsics.{k}", 1, MAX_CAMERA_PIXELS) for k in ("width", "height")]
     focal = [_number(intr[k], f"{where}: intrinsics.{k}", positive=True) for k in ("fx", "fy")]
     centre = [_number(intr[k], f"{where}: intrinsics.{k}") for k in ("cx", "cy")]
     surface = _mapping(doc["surface"], f"{where}: surface", {"z_m", "xy_m"})
@@ -308,7 +307,7 @@ def _decision(raw: Any, where: str) -> RecordedDecision:
     d = _mapping(raw, where, _DECISION, _DECISION)
     if d["primitive"] not in PRIMITIVES:
         raise UserError(f"{where}.primitive must be grasp or push, not {d['primitive']!r}")
-    rotation, row, col = (_integer(d[k], f"{where}.{k}", 0, MAX_PIXELS) for k in ("rotation", "row", "col"))
+    rotation, row, col = (_integer(d[k], f"{where}.{k}", 0, MAX_CAMERA_PIXELS) for k in ("rotation", "row", "col"))
     entropy = _number(d["entropy"], f"{where}.entropy")
     if entropy < 0:
         raise UserError(f"{where}.entropy must be >= 0 nats, not {entropy}")
