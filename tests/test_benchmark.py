@@ -72,3 +72,20 @@ def test_quick_runs_every_stage_on_budgets_of_minutes(tmp_path, monkeypatch):
                  "--workers", "0", "--steps", "5000"]) == 0
     kw = calls[0]
     assert (kw["steps"], kw["episodes"], kw["eval_every"], kw["eval_episodes"]) == (40, 4, 20, 4)
+
+
+def test_xu_cases_get_their_own_section_of_the_table(tmp_path):
+    from stablegrasp.evaluation.metrics import rate
+
+    run = tmp_path / "blocks" / "ours"
+    write_run(run, [(2, 3, True)] * 5)
+    case = {"episodes": 30, "target_success_rate": rate(29, 30), "grasp_success_rate": rate(27, 40),
+            "mean_actions": 2.5, "push_ratio": 0.2}
+    (run / "xu_cases.json").write_text(json.dumps(
+        {**case, "settings": {"trials": 30}, "per_case": {"xu2021-case-00.txt": case, "test-10-obj-01.txt": case}}))
+    (tmp_path / "blocks" / "results.json").write_text(json.dumps(
+        {"version": "x", "steps": 15, "episodes": 1, "seed": 0, "variants": {"ours": summarise_run(run)}}))
+    collect(tmp_path)
+    table = (tmp_path / "results.md").read_text()
+    assert "| blocks | ours | 30 | 96.7% [83-99] | 67.5% [52-80] | 2.50 | 97% / 68% | 97% / 68% |" in table
+    assert "xu2021-case-00: completion / grasp" in table

@@ -41,6 +41,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--eval-episodes", type=int, default=50, metavar="M", help="scenes per greedy-curve point (default 50)")
     p.add_argument("--until-converged", action="store_true",
                    help="train each run until its greedy curve converges (--steps is the cap)")
+    p.add_argument("--case-trials", type=int, default=30, metavar="T",
+                   help="blocks: evaluate each run on Xu et al.'s ten cases, T perturbed trials a case (default 30; 0: not)")
     p.add_argument("--quick", action="store_true",
                    help="a smoke run in minutes: " + ", ".join(f"--{k.replace('_', '-')} {v}" for k, v in QUICK.items()))
     p.set_defaults(func=run)
@@ -48,7 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 # `--quick`: every stage of the benchmark (training with a greedy curve, evaluation, tables, plots) on
 # budgets that say nothing about learning; for checking a checkout or a cluster, not for results.
-QUICK = {"steps": 40, "episodes": 4, "eval_every": 20, "eval_episodes": 4}
+QUICK = {"steps": 40, "episodes": 4, "eval_every": 20, "eval_episodes": 4, "case_trials": 2}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -56,8 +58,8 @@ def run(args: argparse.Namespace) -> int:
 
     from stablegrasp.config import load_config
     from stablegrasp.evaluation.benchmark import run_benchmark
-    from stablegrasp.cli.checks import check_budget, check_greedy_curve
-    from stablegrasp.evaluation.evaluate import evaluation_seeds
+    from stablegrasp.cli.checks import check_budget, check_greedy_curve, check_range
+    from stablegrasp.evaluation.evaluate import CASE_TRIAL_SEEDS, evaluation_seeds
     from stablegrasp.cluster import check_workers, ray_session
     from stablegrasp.method import Method
 
@@ -73,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UserError(f"--episodes {args.episodes}: {exc}") from None
     check_greedy_curve(args.eval_every, args.eval_episodes, args.until_converged)
+    check_range("--case-trials", args.case_trials, 0, CASE_TRIAL_SEEDS)
     from stablegrasp.storage import check_output
 
     check_output(args.out, "--out", folder=True)
@@ -82,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     # Another node's workers start in another directory; local ones in this one.
     out = args.out.resolve() if args.ray_address else args.out
     bench = partial(run_benchmark, configs, variants, out, steps=args.steps, episodes=args.episodes,
-                    seed=args.seed, progress=not args.quiet, eval_every=args.eval_every,
+                    seed=args.seed, progress=not args.quiet, case_trials=args.case_trials, eval_every=args.eval_every,
                     eval_episodes=args.eval_episodes, until_converged=args.until_converged)
     if args.workers == 0:
         torch.set_num_threads(1 if len(configs) * len(variants) > 1 else 2)

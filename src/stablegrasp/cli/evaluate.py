@@ -2,11 +2,16 @@
 
     stablegrasp evaluate --objects SET --policy {pretrained,RUN_DIR,FILE} [--method {ours,vpg}]
                          [--episodes N] [--seed S] [--depth-noise l515] [--entropy-threshold NATS]
-                         [--cases FILE ... --mesh-dir DIR --goals FILE] [--json FILE]
+                         [--cases FILE ... --mesh-dir DIR --goals FILE | --xu-cases] [--trials T]
+                         [--json FILE]
                          [--workers N [--ray-address HOST:PORT]]
 
 Seeded scenes use seeds S..S+N-1 (default 0..N-1), disjoint from training seeds. ``--cases`` runs
-VPG's test-case files instead (blocks), each once, with its goal object from ``--goals`` as target.
+VPG's test-case files instead (blocks), each once, with its goal object from ``--goals`` as target;
+``--xu-cases`` runs the ten of Xu et al.'s Table I (2021), which the package ships. ``--trials T``
+runs each case T times, each trial with the arrangement moved by up to 5 mm and turned by up to 5
+degrees (:func:`stablegrasp.world.scenes.perturb_case`), and the JSON holds each case's completion
+(target success), goal grasp success and motions (mean actions of completed trials) under ``per_case``.
 ``--entropy-threshold`` runs the weights with another gate threshold than the one they carry (the
 gate is a rule, not learnt); study it on development seeds (``--seed 800000``), never on the
 evaluation seeds a result is reported on.
@@ -45,6 +50,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cases", type=Path, nargs="+", help="VPG test-case files (blocks)")
     p.add_argument("--mesh-dir", type=Path, help="folder of the case files' meshes (default: the shipped VPG blocks)")
     p.add_argument("--goals", type=Path, help="goals.json naming each case's target (default: the shipped one)")
+    p.add_argument("--xu-cases", action="store_true", help="the ten challenging cases of Xu et al. 2021 (blocks)")
+    p.add_argument("--trials", type=int, default=1, metavar="T",
+                   help="trials a case, each perturbed by a few mm and degrees (default 1: as laid out)")
     p.add_argument("--json", type=Path, help="write the metrics here")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--workers", type=int, default=0, metavar="N",
@@ -57,7 +65,10 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from stablegrasp.config import load_config
-    from stablegrasp.evaluation.evaluate import EvalSetup, evaluation_seeds, load_agent, report, seeded_jobs
+    from stablegrasp.cli.checks import check_range
+    from stablegrasp.evaluation.evaluate import (
+        CASE_TRIAL_SEEDS, EvalSetup, case_jobs, evaluation_seeds, load_agent, per_case, report, seeded_jobs, xu_case_files,
+    )
     from stablegrasp.cluster import check_workers
     from stablegrasp.policy.agent import resolve_policy
     from stablegrasp.storage import check_output, write_json
@@ -66,17 +77,25 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--episodes must be > 0, not {args.episodes}")
     if not args.cases and (args.mesh_dir or args.goals):
         raise UserError("--mesh-dir and --goals go with --cases")
+    if args.xu_cases and args.cases:
+        raise UserError("--xu-cases runs the shipped cases: give it or --cases, not both")
+    if args.trials != 1 and not (args.cases or args.xu_cases):
+        raise UserError("--trials goes with --cases or --xu-cases")
+    check_range("--trials", args.trials, 1, CASE_TRIAL_SEEDS)
     check_output(args.json, "--json")
     check_workers(args.workers, args.ray_address)
     cfg = load_config(args.objects, args.set)
+    if (args.cases or args.xu_cases) and cfg.name != "blocks":
+        raise UserError(f"VPG's test cases hold blocks: use --objects blocks, not {args.objects}")
     torch.set_num_threads(2)
     weights = resolve_policy(args.policy, cfg.name, args.method)
     # Absolute: a Ray worker may run in another directory.
     setup = EvalSetup(cfg, weights.resolve(), args.entropy_threshold, args.depth_noise)
     agent = load_agent(setup.weights, cfg, args.entropy_threshold)  # refuses a bad threshold before any work
-    if args.cases:
-        jobs = list(case_jobs(args.cases, args.mesh_dir, args.goals))
-        where: dict[str, list[Any]] = {"cases": [str(c) for c in args.cases]}
+    cases = xu_case_files() if args.xu_cases else args.cases
+    if cases:
+        jobs = case_jobs(cases, args.mesh_dir, args.goals, args.trials)
+        where: dict[str, Any] = {"cases": [str(c) for c in cases], "trials": args.trials}
     else:
         try:
             seeds = evaluation_seeds(args.seed, args.episodes)
@@ -87,6 +106,9 @@ def run(args: argparse.Namespace) -> int:
     records = run_jobs(setup, agent, jobs, args.workers, args.ray_address, progress=not args.quiet)
     result = report(cfg, agent, records, policy=str(weights), depth_noise=args.depth_noise,
                     entropy_threshold_override=args.entropy_threshold, **where)
+    if cases:
+        result["per_case"] = per_case(records, jobs)
+        print(case_table(result["per_case"]))
     print_summary(result)
     if args.json:
         write_json(args.json, result)
@@ -106,15 +128,17 @@ def run_jobs(setup: EvalSetup, agent: Agent, jobs: list[Job], workers: int, addr
         return evaluate_parallel(setup, jobs, workers=workers, progress=progress)
 
 
-def case_jobs(cases: list[Path], mesh_dir: Path | None, goals: Path | None):
-    from stablegrasp.evaluation.evaluate import shipped_vpg_assets
-    from stablegrasp.world.scenes import DEFAULT_MESH_DIR, load_vpg_case
+def case_table(cases: dict[str, dict]) -> str:
+    """Completion, goal grasp success and motions per case, as Xu et al.'s Table I gives them."""
+    def pct(r: dict) -> str:
+        return "n/a" if r["value"] is None else f"{100 * r['value']:.1f}%"
 
-    goals = goals or shipped_vpg_assets() / "goals.json"
-    for i, case in enumerate(cases):
-        if not case.is_file():
-            raise UserError(f"case file not found: {case}")
-        yield i, load_vpg_case(case, mesh_dir or DEFAULT_MESH_DIR, goals)
+    lines = ["| case | trials | completion | goal grasp success | motions |", "| --- | --- | --- | --- | --- |"]
+    for name, m in cases.items():
+        motions = "n/a" if m["mean_actions"] is None else f"{m['mean_actions']:.2f}"
+        lines.append(f"| {Path(name).stem} | {m['episodes']} | {pct(m['target_success_rate'])} "
+                     f"| {pct(m['grasp_success_rate'])} | {motions} |")
+    return "\n".join(lines)
 
 
 def print_summary(result: dict) -> None:

@@ -10,6 +10,7 @@ A variant is a :class:`~stablegrasp.method.Method`, named by :attr:`~stablegrasp
 
     DIR/<set>/<variant>/          the trainer's run directory (checkpoint, weights, actions.jsonl, curves)
     DIR/<set>/<variant>/evaluation.json
+    DIR/blocks/<variant>/xu_cases.json  with --case-trials T: Xu et al.'s ten cases, T perturbed trials each
     DIR/<set>/learning_curves.png  rolling target success of every variant against training actions
     DIR/<set>/greedy_curves.png    with --eval-every: greedy target success of every variant, 95% bands (Fig. 6)
     DIR/<set>/results.json         that set's variants
@@ -39,12 +40,16 @@ from stablegrasp.config import ObjectSetConfig
 from stablegrasp.errors import UserError
 from stablegrasp.evaluation.evaluate import (
     EnvFactory,
+    CASE_KEYS,
     EvalSetup,
+    case_jobs,
     evaluate,
     evaluation_seeds,
     greedy_curve_evaluator,
+    per_case,
     report,
     seeded_jobs,
+    xu_case_files,
 )
 from stablegrasp.evaluation.metrics import sample_efficiency
 from stablegrasp.learning.settings import TrainSettings
@@ -81,10 +86,12 @@ def train_variant(cfg: ObjectSetConfig, variant: Method, steps: int, seed: int, 
 
 
 def run_variant(cfg: ObjectSetConfig, variant: Method, out: Path, *, steps: int, episodes: int, seed: int,
-                progress: bool, make_env: EnvFactory | None = None, **curve: Any) -> dict[str, Any]:
-    """One job: train (or resume) a variant's run, evaluate it unless its evaluation is current; its row
-    of the table (:func:`summarise_run`). ``make_env(cfg, reward)``: tests' env over a fake cell;
-    ``curve``: the greedy curve's settings (``eval_every``, ``eval_episodes``, ``until_converged``)."""
+                progress: bool, make_env: EnvFactory | None = None, case_trials: int = 0,
+                **curve: Any) -> dict[str, Any]:
+    """One job: train (or resume) a variant's run, evaluate it unless its evaluation is current (and,
+    for blocks with ``case_trials``, on Xu et al.'s cases); its row of the table (:func:`summarise_run`).
+    ``make_env(cfg, reward)``: tests' env over a fake cell; ``curve``: the greedy curve's settings
+    (``eval_every``, ``eval_episodes``, ``until_converged``)."""
     run_dir = out / cfg.name / variant.variant
     print(f"== {cfg.name} / {variant.variant}: training to {steps} actions in {run_dir}", flush=True)
     trained = train_variant(cfg, variant, steps, seed, run_dir, progress, make_env, **curve)
@@ -95,7 +102,25 @@ def run_variant(cfg: ObjectSetConfig, variant: Method, out: Path, *, steps: int,
         seeds = evaluation_seeds(0, episodes)
         records = evaluate(env, agent, seeded_jobs(seeds), total=episodes, progress=progress)
         write_json(eval_path, report(cfg, agent, records, policy=str(run_dir), seeds=[seeds[0], seeds[-1]]))
+    if cfg.name == "blocks" and case_trials:
+        evaluate_cases(cfg, run_dir, case_trials, progress, make_env, stale=trained)
     return summarise_run(run_dir)
+
+
+def evaluate_cases(cfg: ObjectSetConfig, run_dir: Path, trials: int, progress: bool,
+                   make_env: EnvFactory | None = None, *, stale: bool = False) -> None:
+    """DIR/blocks/<variant>/xu_cases.json: the run's greedy policy on Xu et al.'s ten cases, ``trials``
+    perturbed trials each (:func:`~stablegrasp.evaluation.evaluate.case_jobs`), unless current."""
+    path = run_dir / "xu_cases.json"
+    if not stale and path.is_file() and json.loads(path.read_text())["settings"]["trials"] == trials:
+        return
+    cases = xu_case_files()
+    print(f"== {cfg.name} / {run_dir.name}: Xu's {len(cases)} cases, {trials} trials each", flush=True)
+    env, agent = EvalSetup(cfg, run_dir / "weights.pt", make_env=make_env).build()
+    jobs = case_jobs(cases, trials=trials)
+    records = evaluate(env, agent, jobs, total=len(jobs), progress=progress)
+    result = report(cfg, agent, records, policy=str(run_dir), cases=[c.name for c in cases], trials=trials)
+    write_json(path, {**result, "per_case": per_case(records, jobs)})
 
 
 def _run_variant_task(*args: Any, **kwargs: Any) -> dict[str, Any]:
@@ -117,17 +142,18 @@ def run_benchmark(
     progress: bool = True,
     workers: int = 0,
     make_env: EnvFactory | None = None,
+    case_trials: int = 0,
     **curve: Any,
 ) -> dict[str, Any]:
     """Every (set, variant) job, then the tables; ``workers`` 0: in this process, one job after another;
     N: N Ray tasks at a time (Ray must be running: :func:`stablegrasp.cluster.ray_session`);
     ``curve``: the greedy curve's settings, as :func:`run_variant`."""
-    header = {"version": __version__, "steps": steps, "episodes": episodes, "seed": seed, **curve}
+    header = {"version": __version__, "steps": steps, "episodes": episodes, "seed": seed, "case_trials": case_trials, **curve}
     tables = {cfg.name: _earlier_variants(out / cfg.name / "results.json", episodes, seed) for cfg in configs}
     jobs = [(cfg, variant) for cfg in configs for variant in variants]
     # Declared: mypy's own type of a partial with **curve would bind cfg and variant too.
     job: partial[dict[str, Any]] = partial(run_variant, out=out, steps=steps, episodes=episodes, seed=seed,
-                                           make_env=make_env, **curve)
+                                           make_env=make_env, case_trials=case_trials, **curve)
     finished: Iterator[tuple[int, dict[str, Any]]]
     if workers == 0:
         finished = ((i, job(cfg, variant, progress=progress)) for i, (cfg, variant) in enumerate(jobs))
@@ -207,6 +233,8 @@ def summarise_run(run_dir: Path) -> dict[str, Any]:
     evaluation = json.loads((run_dir / "evaluation.json").read_text())
     curve_file = run_dir / "greedy_curve.json"
     curve = json.loads(curve_file.read_text()) if curve_file.is_file() else None
+    cases_file = run_dir / "xu_cases.json"
+    cases = json.loads(cases_file.read_text()) if cases_file.is_file() else None
     return {
         "greedy_curve": None if curve is None else curve["points"],
         "converged": None if curve is None else curve["converged"],
@@ -217,6 +245,8 @@ def summarise_run(run_dir: Path) -> dict[str, Any]:
         "training_seconds_per_step": float(np.median([sum(x["seconds"].values()) for x in lines])) if lines else None,
         "sample_efficiency_actions": sample_efficiency([h for _, h in clutter], [s for s, _ in clutter]),
         "training_clutter_success_last200": float(np.mean([h for _, h in clutter[-200:]])) if clutter else None,
+        "xu_cases": None if cases is None else {
+            "trials": cases["settings"]["trials"], **{k: cases[k] for k in CASE_KEYS}, "per_case": cases["per_case"]},
     }
 
 
@@ -285,4 +315,30 @@ def _write_table(results: dict[str, Any], path: Path) -> None:
                 f"{num(e['in_hand_drift_mm'])} | {num(e['in_hand_rotation_deg'])} | {outcomes(e.get('grasp_outcomes'))} | "
                 f"{num(r['sample_efficiency_actions'], '{:d}')} | {num(r['training_seconds_per_step'])} |"
             )
+    rows += _case_rows(results, pct, num)
     path.write_text("\n".join(rows) + "\n")
+
+
+def _percent(r: dict) -> str:
+    return "n/a" if r["value"] is None else f"{100 * r['value']:.0f}%"
+
+
+def _case_rows(results: dict[str, Any], pct: Any, num: Any) -> list[str]:
+    """The section of Xu et al.'s cases: overall and per case, for every variant that ran them."""
+    runs = {(name, variant): r["xu_cases"] for name, per_set in results["sets"].items()
+            for variant, r in per_set["variants"].items() if r.get("xu_cases")}
+    if not runs:
+        return []
+    cases = list(next(iter(runs.values()))["per_case"])
+    rows = ["", "Xu et al.'s ten challenging cases (blocks policy, never trained on them): completion (target "
+            "success), goal grasp success and motions (mean actions of completed trials); each trial moves the "
+            "arrangement up to 5 mm and turns it up to 5 degrees.", "",
+            "| set | method | trials a case | completion | goal grasp success | motions | "
+            + " | ".join(f"{Path(c).stem}: completion / grasp" for c in cases) + " |",
+            "| --- " * (6 + len(cases)) + "|"]
+    for (name, variant), x in runs.items():
+        per = " | ".join(f"{_percent(m['target_success_rate'])} / {_percent(m['grasp_success_rate'])}"
+                         for m in x["per_case"].values())
+        rows.append(f"| {name} | {variant} | {x['trials']} | {pct(x['target_success_rate'])} | "
+                    f"{pct(x['grasp_success_rate'])} | {num(x['mean_actions'])} | {per} |")
+    return rows

@@ -217,6 +217,51 @@ def seeded_jobs(seeds: list[int]) -> Iterator[tuple[int, None]]:
     return ((s, None) for s in seeds)
 
 
+CASE_TRIAL_SEEDS = 1000  # trial t of the i-th case draws its perturbation (and depth noise) from seed 1000 i + t
+
+
+def case_jobs(cases: Sequence[Path], mesh_dir: Path | None = None, goals: Path | None = None,
+              trials: int = 1) -> list[Job]:
+    """``trials`` jobs per VPG test case, case after case, each with the case's goal as target (from
+    ``goals``, default the shipped goals.json): the case as laid out when ``trials`` is 1, else each
+    trial perturbed by :func:`stablegrasp.world.scenes.perturb_case`, so that no two trials are alike.
+    Every case file is read (and refused when bad) before any episode runs."""
+    from stablegrasp.world.scenes import DEFAULT_MESH_DIR, load_vpg_case, perturb_case
+
+    if not 1 <= trials <= CASE_TRIAL_SEEDS:
+        raise ValueError(f"trials must be 1..{CASE_TRIAL_SEEDS}, not {trials}")
+    goals = goals or shipped_vpg_assets() / "goals.json"
+    scenes = [load_vpg_case(case, mesh_dir or DEFAULT_MESH_DIR, goals) for case in cases]
+    if trials == 1:
+        return [(i, scene) for i, scene in enumerate(scenes)]
+    seeds = [CASE_TRIAL_SEEDS * i + t for i in range(len(scenes)) for t in range(trials)]
+    return [(seed, perturb_case(scenes[seed // CASE_TRIAL_SEEDS], seed)) for seed in seeds]
+
+
+def xu_case_files() -> list[Path]:
+    """The shipped case files of Xu et al.'s (2021) ten challenging cases, in their order."""
+    from stablegrasp.world.objects.vpg_cases import read_xu_cases
+
+    vpg = shipped_vpg_assets()
+    return [vpg / "test-cases" / name for name in read_xu_cases(vpg / "goals.json")]
+
+
+CASE_KEYS = ("target_success_rate", "grasp_success_rate", "mean_actions", "push_ratio")
+
+
+def per_case(records: Sequence[EpisodeRecord], jobs: Sequence[Job]) -> dict[str, dict]:
+    """The metrics of each case's trials, by case file name, from records in job order. Under Xu et
+    al.'s names: completion is target success, goal grasp success is grasp success, and motions per
+    completed trial is mean actions."""
+    trials: dict[str, list[EpisodeRecord]] = {}
+    for record, (_, scene) in zip(records, jobs, strict=True):
+        if scene is None:
+            raise ValueError("per_case takes the records of case jobs, not of seeded ones")
+        trials.setdefault(Path(scene.meta["case"]).name, []).append(record)
+    return {name: {k: v for k, v in summarise(group).items() if k in ("episodes", *CASE_KEYS)}
+            for name, group in trials.items()}
+
+
 def report(cfg: ObjectSetConfig, agent: Agent, records: list[EpisodeRecord], **settings) -> dict:
     """The JSON of an evaluation: the metrics of :mod:`stablegrasp.evaluation.metrics`, the episodes, the settings, the version."""
     return {

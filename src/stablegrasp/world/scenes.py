@@ -135,6 +135,35 @@ def load_vpg_case(path: Path, mesh_dir: Path = DEFAULT_MESH_DIR, goals_file: Pat
     )
 
 
+CASE_SHIFT_M = 0.005  # a perturbed case trial moves the arrangement up to this far (uniform in a disc)
+CASE_TURN_RAD = float(np.radians(5.0))  # and turns it about its centre by up to this much either way
+
+
+def perturb_case(scene: Scene, seed: int) -> Scene:
+    """The case ``scene`` set up again, a little off: the whole arrangement moved by up to CASE_SHIFT_M
+    and turned about the vertical through its centre by up to CASE_TURN_RAD, drawn from ``seed``.
+
+    A case is a resting arrangement the simulator replays exactly; repeated trials of it (Xu et al. run
+    30 a case) differ only by such a perturbation. It is rigid because the arrangements are tight:
+    blocks moved one by one would start inside each other.
+    """
+    rng = np.random.default_rng(seed)
+    r, a = CASE_SHIFT_M * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
+    turn = Rotation.from_euler("z", rng.uniform(-CASE_TURN_RAD, CASE_TURN_RAD))
+    xy = np.array([o.position[:2] for o in scene.objects])
+    centre = np.append((xy.min(axis=0) + xy.max(axis=0)) / 2.0, 0.0)
+    shift = np.array([r * np.cos(a), r * np.sin(a), 0.0])
+    objects = tuple(
+        dataclasses.replace(
+            o,
+            position=centre + shift + turn.apply(o.position - centre),
+            quaternion=(turn * Rotation.from_quat(o.quaternion, scalar_first=True)).as_quat(scalar_first=True),
+        )
+        for o in scene.objects
+    )
+    return dataclasses.replace(scene, objects=objects, seed=seed, meta={**scene.meta, "perturbation_seed": seed})
+
+
 @dataclasses.dataclass(frozen=True)
 class _Footprint:
     """An object's outline seen from above (convex, world xy) and its height span."""

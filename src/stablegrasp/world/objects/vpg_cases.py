@@ -90,3 +90,20 @@ def read_goals(path: Path) -> dict[str, int]:
     if not all(type(line) is int and line >= 0 for line in lines.values()):
         raise UserError(expected)
     return lines
+
+
+def read_xu_cases(path: Path) -> list[str]:
+    """The case file names of Xu et al.'s ten challenging cases, in their order (case 0 first), from
+    the ``xu2021_case`` map (file name -> Xu's case number) of a ``goals.json`` file."""
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"goals file not found: {path}")
+    expected = f"{path}: expected {{\"xu2021_case\": {{\"CASE.txt\": NUMBER, ...}}}} numbering the cases 0, 1, ..."
+    try:
+        numbers = json.loads(path.read_text(encoding="utf-8"))["xu2021_case"]
+        order = sorted((number, str(name)) for name, number in numbers.items())
+    except (ValueError, KeyError, TypeError, AttributeError):
+        raise UserError(expected) from None
+    if [number for number, _ in order] != list(range(len(order))) or not order:
+        raise UserError(expected)
+    return [name for _, name in order]
