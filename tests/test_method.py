@@ -12,9 +12,21 @@ def test_variant_names_round_trip_in_the_benchmarks_order():
     for name in VARIANTS:
         assert Method.from_variant(name).variant == name
     assert Method.from_variant("ours-no-action-prior") == Method("ours", action_prior=False)
-    # The benchmark records VPG's switches off; `train --method vpg` (no --no-* flag) records them on.
     assert Method.from_variant("vpg-two-phase") == Method("vpg", False, False, False, two_phase=True)
     assert Method.from_flags("vpg") == Method("vpg") and Method("vpg").variant == "vpg"
+
+
+def test_vpg_has_none_of_ours_switches_whatever_it_is_built_with():
+    """settings.json of `train --method vpg` and of the benchmark's vpg record the same (all off)."""
+    from stablegrasp.learning.settings import TrainSettings, resolved_settings
+    from stablegrasp.config import load_config
+
+    built = Method("vpg", entropy_gate=True, action_prior=True, stability_reward=True)
+    assert (built.entropy_gate, built.action_prior, built.stability_reward) == (False, False, False)
+    cfg = load_config("suspension")
+    flags = resolved_settings(cfg, TrainSettings(method=Method.from_flags("vpg")))
+    variant = resolved_settings(cfg, TrainSettings(method=Method.from_variant("vpg")))
+    assert flags == variant and flags["entropy_gate"] is False
     with pytest.raises(UserError, match="unknown variant 'ours-but-better'; choose from ours, vpg, vpg-two-phase"):
         Method.from_variant("ours-but-better")
 

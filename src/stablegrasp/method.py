@@ -7,10 +7,8 @@ trainer's settings, the agent, the selection rule and the reward function take i
 
 The switches are ours' ablations: the entropy gate (else the larger Q maximum chooses the primitive),
 the action prior (else the plain argmax of Q) and the stability reward (else 1 for any held target).
-VPG has none of the three, whatever its switches say: the selection rule and the reward read them
-for ``ours`` only. They are kept as given because a run's settings.json records them and ``--resume``
-compares that record: ``stablegrasp train --method vpg`` records them on (no ``--no-*`` flag was
-given), the benchmark's ``vpg`` variants off, and weights files record the rule's (off for VPG).
+VPG has none of the three: a ``vpg`` Method has them off whatever it was built with, so that
+settings.json records what ran (0.5.0's ``stablegrasp train --method vpg`` recorded them on).
 
 ``two_phase``: whether the run starts with the paper's phase 1 (grasps on the target alone); None is
 the method's own (ours yes, VPG no), True gives VPG our phases (the ``vpg-two-phase`` variant).
@@ -39,6 +37,9 @@ class Method:
     def __post_init__(self) -> None:
         if self.name not in NAMES:
             raise ValueError(f"unknown method {self.name!r}; choose ours or vpg")
+        if self.name == "vpg":  # frozen: set through object's own setattr, once, here
+            for field, _ in SWITCHES:
+                object.__setattr__(self, field, False)
         if self.name == "ours" and self.two_phase is not None:
             raise UserError("--two-phase applies to --method vpg: ours always trains in the paper's two phases")
 
@@ -74,15 +75,13 @@ class Method:
         return self.name == "ours" if self.two_phase is None else self.two_phase
 
 
-# The benchmark's variants, in the order of its tables. VPG's switches are recorded off here (the
-# benchmark's settings.json files say so), on in `stablegrasp train --method vpg`'s: see the docstring.
-_VPG_SWITCHES = {field: False for field, _ in SWITCHES}
+# The benchmark's variants, in the order of its tables.
 VARIANTS: dict[str, Method] = {
     m.variant: m
     for m in (
         Method("ours"),
-        Method("vpg", **_VPG_SWITCHES),
-        Method("vpg", **_VPG_SWITCHES, two_phase=True),
+        Method("vpg"),
+        Method("vpg", two_phase=True),
         Method("ours", entropy_gate=False),
         Method("ours", action_prior=False),
         Method("ours", stability_reward=False),

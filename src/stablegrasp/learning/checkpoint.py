@@ -52,10 +52,10 @@ def load_checkpoint(path: Path, settings: dict[str, Any], unused: tuple[str, ...
 
 
 def first_difference(saved: Any, current: Any, *, ignore: tuple[str, ...] = (), where: str = "") -> str | None:
-    """'key: saved -> current' for the first differing setting (nested dicts by dotted key), or None;
-    ``ignore``: dotted keys left out."""
+    """'key: saved -> current' for the first differing setting (nested dicts by dotted key, in the saved
+    order: the method before its switches), or None; ``ignore``: dotted keys left out."""
     if isinstance(saved, dict) and isinstance(current, dict):
-        for key in sorted(set(saved) | set(current)):
+        for key in [*saved, *(k for k in current if k not in saved)]:
             name = f"{where}.{key}" if where else str(key)
             if name in ignore:
                 continue
