@@ -39,6 +39,10 @@ from stablegrasp.cli.main import main
         (["train", "--objects", "suspension", "--method", "ours", "--workers", "1", "--ray-address", "127.0.0.1:9",
           "--out", "x"], "--ray-address 127.0.0.1:9: no Ray head answers there"),
         (["bench", "train", "--workers", "0,-2"], "worker counts must lie in 0..1024"),
+        (["bench", "sim", "--repeats", "1000000000000000000000000000000"], "--repeats must be 1..10000"),
+        (["bench", "planning", "--scenes", "0"], "--scenes must be 1..100000, not 0"),
+        (["bench", "perception", "--scenes", "10000000"], "--scenes must be 1..100000"),
+        (["bench", "train", "--steps", "1"], "--steps must be 2..100000000, not 1"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv, message, capsys, tmp_path, monkeypatch):

@@ -26,6 +26,8 @@ import numpy as np
 from stablegrasp import __version__
 
 GOALS = {"primitive_s": 0.3, "capture_heightmap_ms": 15.0}
+MAX_REPEATS = 10_000  # timed runs of one measure
+MAX_SCENES = 100_000  # perception and planning scenes: hours of work at the top
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -43,15 +45,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from stablegrasp.errors import UserError
-
-    if args.repeats < 1:
-        raise UserError("--repeats must be >= 1")
+    from stablegrasp.cli.checks import MAX_STEPS, check_range
     from stablegrasp.storage import check_output
 
+    check_range("--repeats", args.repeats, 1, MAX_REPEATS)
+    check_range("--scenes", args.scenes, 1, MAX_SCENES)
+    check_range("--steps", args.steps, 2, MAX_STEPS)
     check_output(args.json, "--json")
-    if args.steps < 2:
-        raise UserError(f"--steps must be >= 2, not {args.steps}")
     args.workers = _counts(args.workers)
     figures = BENCHES[args.what](args)
     figures.update(bench=args.what, version=__version__)

@@ -20,7 +20,6 @@ from typing import Any
 
 import numpy as np
 
-from stablegrasp.errors import UserError
 
 MATCH_GATE_M = 0.03
 DEVELOPMENT_SEEDS = range(1000, 1100)
@@ -34,8 +33,6 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
     from stablegrasp.world.sim import SimCell
 
     scenes = args.scenes
-    if scenes < 1:
-        raise UserError("--scenes must be >= 1")
     seeds = range(args.seed, args.seed + scenes)
     if set(seeds) & set(DEVELOPMENT_SEEDS):
         print(f"warning: seeds {seeds.start}-{seeds.stop - 1} overlap the development seeds 1000-1099")

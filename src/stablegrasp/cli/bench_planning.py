@@ -25,14 +25,11 @@ TIMEOUT_S = 1.0
 
 def bench_planning(args: argparse.Namespace) -> dict[str, Any]:
     from stablegrasp.config import config_to_dict, load_config
-    from stablegrasp.errors import UserError
     from stablegrasp.planning.motion import plan_joint_path
     from stablegrasp.planning.validity import CollisionChecker
     from stablegrasp.world.scenes import make_scene
     from stablegrasp.world.sim import SimCell
 
-    if args.scenes < 1:
-        raise UserError("--scenes must be >= 1")
     cfg = load_config(args.objects, args.set)
     cell = SimCell(cfg)
     times_ms: list[float] = []
