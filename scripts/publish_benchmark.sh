@@ -14,7 +14,7 @@ for dir in "$runs"/*/*/; do
     *) cp "$dir/weights.pt" "$dest/$set_name/$variant/weights.pt" ;;
   esac
   cp "$dir/evaluation.json" "$dir/settings.json" "$dir/learning_curves.png" "$dest/$set_name/$variant/"
-  for f in greedy_curve.json greedy_curve.png; do [ -f "$dir/$f" ] && cp "$dir/$f" "$dest/$set_name/$variant/"; done
+  for f in greedy_curve.json greedy_curve.png xu_cases.json; do [ -f "$dir/$f" ] && cp "$dir/$f" "$dest/$set_name/$variant/"; done
   gzip -nc "$dir/actions.jsonl" > "$dest/$set_name/$variant/actions.jsonl.gz"
 done
 for f in "$runs"/*/results.json "$runs"/*/learning_curves.png "$runs"/*/greedy_curves.png; do
