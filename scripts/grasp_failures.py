@@ -35,36 +35,41 @@ def main() -> None:
     import torch
 
     from stablegrasp.config import load_config
-    from stablegrasp.evaluation.evaluate import load_agent, make_eval_env
-    from stablegrasp.policy.repeat import RepeatGuard
+    from stablegrasp.evaluation.evaluate import load_agent, make_eval_env, run_episode
     from stablegrasp.policy.selection import nothing_to_grasp
     from stablegrasp.primitive import Primitive
+
+    class GraspClasses:
+        """Each greedy grasp's class, from the state it was chosen in, with the outcome it came to."""
+
+        def __init__(self) -> None:
+            self.outcomes: dict[str, Counter] = {"nothing_graspable": Counter(), "target_sunk": Counter(), "other": Counter()}
+            self.kind: str | None = None
+            self.seen: set[str] = set()
+
+        def before(self, env, heightmap, feasible, action) -> None:
+            self.kind = None
+            if action.decision.primitive == Primitive.GRASP:
+                target_z = next(o.pose[2, 3] for o in env.sim.objects() if o.id == env.target_id)
+                self.kind = ("nothing_graspable" if nothing_to_grasp(heightmap, feasible)
+                             else "target_sunk" if target_z < env.sim.surface_z - SUNK_M else "other")
+
+        def after(self, info) -> None:
+            if self.kind:
+                self.outcomes[self.kind][info["grasp_outcome"]] += 1
+                self.seen.add(self.kind)
 
     torch.set_num_threads(1)
     cfg = load_config(args.objects)
     agent = load_agent(args.policy / "weights.pt", cfg)
     env = make_eval_env(cfg, agent)
-    outcomes: dict[str, Counter] = {"nothing_graspable": Counter(), "target_sunk": Counter(), "other": Counter()}
+    classes = GraspClasses()
     episodes: Counter = Counter()
     for seed in range(args.episodes):
-        obs, _ = env.reset(seed=seed, options={"phase": "clutter"})
-        guard, done, seen = RepeatGuard(cfg.reward), False, set()
-        while not done:
-            heightmap = obs["heightmap"]
-            mask = env.action_mask()
-            action = agent.act(heightmap, excluded=guard.skip(None, heightmap), feasible=mask)
-            kind = None
-            if action.decision.primitive == Primitive.GRASP:
-                target_z = next(o.pose[2, 3] for o in env.sim.objects() if o.id == env.target_id)
-                kind = ("nothing_graspable" if nothing_to_grasp(heightmap, mask)
-                        else "target_sunk" if target_z < env.sim.surface_z - SUNK_M else "other")
-            obs, _, terminated, truncated, info = env.step(action.as_env_action())
-            guard.tried(None, heightmap, action.decision, refused=not info["executed"])
-            done = terminated or truncated
-            if kind:
-                outcomes[kind][info["grasp_outcome"]] += 1
-                seen.add(kind)
-        episodes.update(seen)
+        classes.seen = set()
+        run_episode(env, agent, seed=seed, observer=classes)
+        episodes.update(classes.seen)
+    outcomes = classes.outcomes
     result = {"objects": cfg.name, "policy": str(args.policy), "episodes": args.episodes,
               "grasps": {k: dict(v) for k, v in outcomes.items()}, "episodes_with": dict(episodes)}
     print(json.dumps(result, indent=2))

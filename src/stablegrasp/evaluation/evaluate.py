@@ -19,9 +19,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable, Iterator, Sequence
+from typing import Protocol
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 from stablegrasp import __version__
@@ -30,7 +32,7 @@ from stablegrasp.errors import UserError
 from stablegrasp.evaluation.metrics import EpisodeRecord, summarise
 from stablegrasp.learning.rewards import make_reward
 from stablegrasp.learning.rollout import TRAIN_SEED_BASE
-from stablegrasp.policy.agent import Agent
+from stablegrasp.policy.agent import Action, Agent
 from stablegrasp.policy.repeat import RepeatGuard
 from stablegrasp.primitive import Primitive, RewardFn
 from stablegrasp.world.env import GraspEnv, named_depth_noise, refusal_kind
@@ -82,7 +84,19 @@ class EvalSetup:
         return make_eval_env(self.cfg, agent, self.depth_noise, self.make_env), agent
 
 
-def run_episode(env: GraspEnv, agent: Agent, *, seed: int, scene: Scene | None = None) -> EpisodeRecord:
+class StepObserver(Protocol):
+    """Looks at every action of :func:`run_episode`: a study that classifies actions by the state they
+    were chosen in (``scripts/grasp_failures.py``) without a loop of its own."""
+
+    def before(self, env: GraspEnv, heightmap: np.ndarray, feasible: np.ndarray | None, action: Action) -> None:
+        """The action chosen, before the env runs it (the cell still in the state it was chosen in)."""
+
+    def after(self, info: dict) -> None:
+        """The env's info of that action's step."""
+
+
+def run_episode(env: GraspEnv, agent: Agent, *, seed: int, scene: Scene | None = None,
+                observer: StepObserver | None = None) -> EpisodeRecord:
     """One greedy episode: act until the target is held, lost, or the budget is spent; an action that
     was refused or changed nothing is not repeated in the same state (:mod:`stablegrasp.policy.repeat`)."""
     obs, _ = env.reset(seed=seed, options={"phase": "clutter", "scene": scene})
@@ -91,8 +105,13 @@ def run_episode(env: GraspEnv, agent: Agent, *, seed: int, scene: Scene | None =
     done = False
     while not done:
         heightmap = obs["heightmap"]
-        action = agent.act(heightmap, excluded=guard.skip(None, heightmap), feasible=env.action_mask())
+        feasible = env.action_mask()
+        action = agent.act(heightmap, excluded=guard.skip(None, heightmap), feasible=feasible)
+        if observer:
+            observer.before(env, heightmap, feasible, action)
         obs, _, terminated, truncated, info = env.step(action.as_env_action())
+        if observer:
+            observer.after(info)
         guard.tried(None, heightmap, action.decision, refused=not info["executed"])
         done = terminated or truncated
         record.actions += 1
