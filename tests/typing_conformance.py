@@ -12,10 +12,11 @@ from stablegrasp.hardware.dry_run import DryRunArm
 from stablegrasp.hardware.realsense import RealSenseCamera
 from stablegrasp.hardware.robotiq import RobotiqGripper
 from stablegrasp.hardware.ur_arm import Gripper, URArm
-from stablegrasp.interfaces import ArmWithGripper, DepthCamera
+from stablegrasp.interfaces import ArmWithGripper, DepthCamera, GroundTruth
 from stablegrasp.world.arm import SimArm
 from stablegrasp.world.cameras import WristDepthCamera
 from stablegrasp.world.primitives import PlanningArm
+from stablegrasp.world.sim import SimCell
 
 # The simulated cell (world/).
 
@@ -26,6 +27,10 @@ def sim_arm(arm: SimArm) -> PlanningArm:
 
 def sim_arm_with_gripper(arm: SimArm) -> ArmWithGripper:
     return arm
+
+
+def sim_ground_truth(cell: SimCell) -> GroundTruth:
+    return cell
 
 
 def sim_wrist_camera(camera: WristDepthCamera) -> DepthCamera:

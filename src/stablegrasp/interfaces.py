@@ -61,9 +61,11 @@ class ObjectState:
 
 
 class GroundTruth(Protocol):
-    """What only a simulator knows: used for rewards and metrics, never by the policy."""
+    """What only a simulator knows: used for rewards and metrics, never by the policy. (Which object a
+    grasp lifted is part of the grasp's own outcome, ``world.sim.GraspOutcome.held_id``.)"""
 
-    def objects(self) -> list[ObjectState]: ...
+    def objects(self) -> list[ObjectState]:
+        """Every object still in the scene, with its world pose."""
 
-    def held_object(self) -> int | None:
-        """Id of the object lifted with the gripper, or None."""
+    def object_xy(self, object_id: int) -> tuple[float, float]:
+        """World x, y (metres) of an object's centre of mass."""
