@@ -29,6 +29,10 @@ def test_sample_efficiency_counts_clutter_episodes_against_all_actions(tmp_path)
     assert row["sample_efficiency_actions"] == 700  # the 200th clutter episode ends at action 700
     assert row["training_clutter_success_last200"] == 1.0
     assert abs(row["training_seconds_per_step"] - 0.14) < 1e-9
+    assert row["greedy_80_actions"] is None  # no greedy curve
+    points = [{"step": 500, "target_success": 0.5}, {"step": 1000, "target_success": 0.85}, {"step": 1500, "target_success": 0.7}]
+    (run / "greedy_curve.json").write_text(json.dumps({"points": points, "converged": False}))
+    assert summarise_run(run)["greedy_80_actions"] == 1000
 
 
 def test_collect_builds_one_table_from_every_set(tmp_path):

@@ -244,6 +244,8 @@ def summarise_run(run_dir: Path) -> dict[str, Any]:
         "phase2_start_step": min((x["step"] for x in lines if x["phase"] == 2), default=None),
         "training_seconds_per_step": float(np.median([sum(x["seconds"].values()) for x in lines])) if lines else None,
         "sample_efficiency_actions": sample_efficiency([h for _, h in clutter], [s for s, _ in clutter]),
+        # the greedy curve's first point at 80% target success (its resolution is --eval-every)
+        "greedy_80_actions": next((p["step"] for p in curve["points"] if p["target_success"] >= 0.8), None) if curve else None,
         "training_clutter_success_last200": float(np.mean([h for _, h in clutter[-200:]])) if clutter else None,
         "xu_cases": None if cases is None else {
             "trials": cases["settings"]["trials"], **{k: cases[k] for k in CASE_KEYS}, "per_case": cases["per_case"]},
@@ -303,8 +305,8 @@ def _write_table(results: dict[str, Any], path: Path) -> None:
         "",
         "| set | method | training actions | target success [95% CI] | grasp success [95% CI] | episodes | mean actions "
         "| push ratio | drift mm | rotation deg | grasps: " + " / ".join(GRASP_OUTCOMES) + " "
-        "| actions to 80% (rolling 200) | s/step |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| actions to 80% (rolling 200) | greedy curve at 80% | s/step |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for name, per_set in results["sets"].items():
         for variant, r in per_set["variants"].items():
@@ -313,7 +315,8 @@ def _write_table(results: dict[str, Any], path: Path) -> None:
                 f"| {name} | {variant} | {r['training_actions']} | {pct(e['target_success_rate'])} | "
                 f"{pct(e['grasp_success_rate'])} | {e['episodes']} | {num(e['mean_actions'])} | {num(e['push_ratio'])} | "
                 f"{num(e['in_hand_drift_mm'])} | {num(e['in_hand_rotation_deg'])} | {outcomes(e.get('grasp_outcomes'))} | "
-                f"{num(r['sample_efficiency_actions'], '{:d}')} | {num(r['training_seconds_per_step'])} |"
+                f"{num(r['sample_efficiency_actions'], '{:d}')} | {num(r.get('greedy_80_actions'), '{:d}')} | "
+                f"{num(r['training_seconds_per_step'])} |"
             )
     rows += _case_rows(results, pct, num)
     path.write_text("\n".join(rows) + "\n")
