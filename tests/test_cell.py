@@ -160,3 +160,21 @@ def test_a_cell_without_robot_visuals_has_the_same_robot_dynamics() -> None:
     assert bare.nmeshface < full.nmeshface / 2
     for field in ("body_mass", "body_inertia", "body_ipos", "body_iquat", "dof_armature", "jnt_range"):
         assert np.array_equal(getattr(full, field), getattr(bare, field)), field
+
+
+@pytest.mark.parametrize("xy", [(-0.135, 0.174), (-0.2, 0.125)])
+def test_a_grasp_from_the_view_pose_keeps_the_forearm_off_the_table(cell: SimCell, xy) -> None:
+    """The capture's arm pose is the one the primitives start from. The IK solution nearest home lies
+    on the other shoulder branch here, from which the descent put the forearm into the table."""
+    from stablegrasp.world.primitives import top_down_pose
+
+    above = top_down_pose(*xy, cell.surface_z + 0.2, 1.0)
+    bottom = top_down_pose(*xy, cell.surface_z + 0.01, 1.0)
+    world_T_tcp = top_down_pose(*xy, cell.surface_z + cell.cfg.camera.capture_height_m, 0.0) @ cell._camera_T_tcp
+    try:
+        cell.arm.teleport(cell.arm.kin.ik(world_T_tcp, cell.home))  # what 0.5.0 chose
+        assert "hit the table" in (cell.arm.check_linear([above, bottom, above]) or "")
+        cell.arm.teleport(cell.view_joints(xy))
+        assert cell.arm.check_linear([above, bottom, above]) is None
+    finally:
+        cell.arm.teleport(cell.home)

@@ -182,12 +182,18 @@ class SimCell:
 
     def view_joints(self, center_xy: tuple[float, float]) -> np.ndarray:
         """Arm joints that put the wrist camera capture_height_m above center_xy looking straight down
-        (any camera yaw will do); a UserError when no arm pose does."""
+        (any camera yaw will do); a UserError when no arm pose does.
+
+        The primitives start from here, so the pose is the one the straight tool line from home ends
+        on: the IK solution nearest home is, for targets near (-0.14, 0.17) m, on the other shoulder
+        branch, from which every grasp's descent put the forearm into the table (docs/diagnosis.md).
+        Where that line has no path, the solution nearest home."""
         height = self.surface_z + self.cfg.camera.capture_height_m
         for yaw in (0.0, np.pi / 2, -np.pi / 2, np.pi):
             # The camera's OpenCV axes are parallel to the TCP's (cell.py), so the same down pose fits.
-            world_T_camera = primitives.top_down_pose(center_xy[0], center_xy[1], height, yaw)
-            q = self.arm.kin.ik(world_T_camera @ self._camera_T_tcp, self.home)
+            world_T_tcp = primitives.top_down_pose(center_xy[0], center_xy[1], height, yaw) @ self._camera_T_tcp
+            path = self.arm.kin.linear_path(self.home, world_T_tcp)
+            q = path[-1] if not isinstance(path, str) else self.arm.kin.ik(world_T_tcp, self.home)
             # Only the view pose itself is checked: capture puts the arm there kinematically, and the
             # demo's motion planner finds (and checks) its own way there.
             if q is not None and self.arm.check_joints(q, along_path=False) is None:
