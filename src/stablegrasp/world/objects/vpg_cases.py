@@ -78,32 +78,34 @@ def read_case(path: Path) -> list[CaseObject]:
 
 def read_goals(path: Path) -> dict[str, int]:
     """Case file name -> goal line index, from a ``goals.json`` file."""
-    path = Path(path)
-    if not path.is_file():
-        raise UserError(f"goals file not found: {path}")
-    expected = f"{path}: expected {{\"goals\": {{\"CASE.txt\": LINE, ...}}}} with LINE a line number from 0"
-    try:
-        goals = json.loads(path.read_text(encoding="utf-8"))["goals"]
-        lines = {str(name): line for name, line in goals.items()}
-    except (ValueError, KeyError, TypeError, AttributeError):  # UnicodeDecodeError is a ValueError
-        raise UserError(expected) from None
-    if not all(type(line) is int and line >= 0 for line in lines.values()):
-        raise UserError(expected)
-    return lines
+    return _case_map(path, "goals", "LINE", "with LINE a line number from 0")
 
 
 def read_xu_cases(path: Path) -> list[str]:
     """The case file names of Xu et al.'s ten challenging cases, in their order (case 0 first), from
     the ``xu2021_case`` map (file name -> Xu's case number) of a ``goals.json`` file."""
+    numbers = _case_map(path, "xu2021_case", "NUMBER", "numbering the cases 0, 1, ...")
+    order = sorted(numbers, key=numbers.__getitem__)
+    if [numbers[name] for name in order] != list(range(len(order))) or not order:
+        raise UserError(_expected(path, "xu2021_case", "NUMBER", "numbering the cases 0, 1, ..."))
+    return order
+
+
+def _case_map(path: Path, key: str, value: str, rule: str) -> dict[str, int]:
+    """The {case file name: integer >= 0} map under ``key`` of a goals.json file; a UserError saying
+    what was expected otherwise."""
     path = Path(path)
     if not path.is_file():
         raise UserError(f"goals file not found: {path}")
-    expected = f"{path}: expected {{\"xu2021_case\": {{\"CASE.txt\": NUMBER, ...}}}} numbering the cases 0, 1, ..."
     try:
-        numbers = json.loads(path.read_text(encoding="utf-8"))["xu2021_case"]
-        order = sorted((number, str(name)) for name, number in numbers.items())
-    except (ValueError, KeyError, TypeError, AttributeError):
-        raise UserError(expected) from None
-    if [number for number, _ in order] != list(range(len(order))) or not order:
-        raise UserError(expected)
-    return [name for _, name in order]
+        entries = json.loads(path.read_text(encoding="utf-8"))[key]
+        mapping = {str(name): number for name, number in entries.items()}
+    except (ValueError, KeyError, TypeError, AttributeError):  # UnicodeDecodeError is a ValueError
+        raise UserError(_expected(path, key, value, rule)) from None
+    if not all(type(number) is int and number >= 0 for number in mapping.values()):
+        raise UserError(_expected(path, key, value, rule))
+    return mapping
+
+
+def _expected(path: Path, key: str, value: str, rule: str) -> str:
+    return f"{path}: expected {{\"{key}\": {{\"CASE.txt\": {value}, ...}}}} {rule}"
