@@ -4,7 +4,7 @@ The promise: every bad input gets exactly one clear line on stderr and exit code
 ``stablegrasp.cli.main.main(argv)``, never a traceback and never silence, and output paths are checked
 before the work starts. Each parameter meets its input as a user would: on the command line, or as a
 file (settings, cell config, case file, mesh folder, checkpoint) given to the option that reads it.
-Items that still break the promise are strict xfails; docs/hostile-inputs.md lists every item.
+docs/hostile-inputs.md lists every item.
 
 stderr is read at the file-descriptor level (capfd), so that what C code (MuJoCo) prints counts too.
 No parameter trains or runs an episode: each must be refused within ``WORK_STARTED_S`` seconds, or it
@@ -113,11 +113,10 @@ class _Files:
         return 0  # the run goes on
 
 
-def item(id: str, build, message: str | None, code: int = 2, failing: str | None = None):
+def item(id: str, build, message: str | None, code: int = 2):
     """``build(files)``: argv for main, or a loader returning an exit code. ``message``: a piece of the one
-    line on stderr (None: any one line). ``failing``: how the item breaks the promise today (a strict xfail)."""
-    marks = [pytest.mark.xfail(strict=True, reason=failing)] if failing else []
-    return pytest.param(build, message, code, id=id, marks=marks)
+    line on stderr (None: any one line)."""
+    return pytest.param(build, message, code, id=id)
 
 
 # -- outputs: folders given as --out, result files given as --json / --save / --out ----------------
@@ -132,12 +131,6 @@ FOLDER_OUT = {
     "real-run": lambda f: ["real", "run", "--dry-run", "--config", f.cell(), "--target-xy", "0", "0"],
     "real-check": lambda f: ["real", "check", "--camera-only", "--config", f.with_camera()],
     "real-calibrate": lambda f: ["real", "calibrate", "--config", f.cell()],
-}
-FOLDER_OUT_FAILING = {
-    "real-check": "--out is not checked: the camera is opened and read, then out.mkdir raises "
-                  "FileExistsError / NotADirectoryError / PermissionError, a traceback",
-    "real-calibrate": "--out is not checked before the devices are opened: "
-                      "the line is 'cannot reach the Robotiq URCap'",
 }
 BAD_FOLDERS = {
     "on-an-existing-file": (lambda f: f.write("a_file.txt", "x\n"), "is a file, not a folder"),
@@ -162,8 +155,7 @@ BAD_FILES = {
     "in-proc": (lambda f, suffix: "/proc/result" + suffix, "/proc is not writable"),
 }
 OUTPUTS = [
-    *(item(f"{name}-out-{kind}", lambda f, c=command, v=value: [*c(f), "--out", v(f)], message,
-           failing=FOLDER_OUT_FAILING.get(name))
+    *(item(f"{name}-out-{kind}", lambda f, c=command, v=value: [*c(f), "--out", v(f)], message)
       for kind, (value, message) in BAD_FOLDERS.items() for name, command in FOLDER_OUT.items()),
     *(item(f"{name}-{kind}", lambda f, c=command, s=suffix, v=value: [*c(f), v(f, s)],
            "give a .png file name" if (name, kind) == ("scene-save", "on-a-folder") else message)
@@ -199,9 +191,7 @@ LONG_INPUTS = {
 }
 LONG_NAMES = [
     *(item(f"long-name-{name}", build, "longer than 255") for name, build in LONG_OUTPUTS.items()),
-    *(item(f"long-name-{name}", build, None,
-           failing="OSError: [Errno 36] File name too long, a traceback (Path.is_file raises it)")
-      for name, build in LONG_INPUTS.items()),
+    *(item(f"long-name-{name}", build, "file name too long") for name, build in LONG_INPUTS.items()),
 ]
 
 # -- negative seeds --------------------------------------------------------------------------------
@@ -216,10 +206,7 @@ SEEDS = {
     "bench": lambda f: ["bench", "sim", "--repeats", "1", "--seed", "-1"],
 }
 NEGATIVE_SEEDS = [
-    item(f"negative-seed-{name}", build, "seed",
-         failing="ValueError: expected non-negative integer, a traceback (bench never checks --seed)"
-         if name == "bench" else None)
-    for name, build in SEEDS.items()
+    item(f"negative-seed-{name}", build, "seed") for name, build in SEEDS.items()
 ]
 
 # -- settings files (--objects FILE), cell configs (real ... --config), block meshes (--mesh-dir) -----
@@ -235,14 +222,13 @@ SETTINGS = {  # id: (YAML after `base: suspension`, message)
     "grasp-depth-negative": ("primitive: {grasp_depth_m: -0.01}", "grasp_depth_m must be 0 to 0.1 m"),
     "push-height-100": ("primitive: {push_height_m: 100}", "push_height_m must be 0 to 0.1 m"),
 }
-CELLS = {  # id: (sections, message, failing)
-    "robot-ip-5000-chars": ({"robot": {"ip": "1" * 5000}}, None,
-                            "UnicodeError: encoding with 'idna' codec failed (label too long), a traceback: "
-                            "real check takes the IP and connects to the gripper"),
-    "gripper-timeout-inf": ({"gripper": {"timeout_s": INF}}, "timeout_s must be a finite number", None),
-    "workspace-min-nan": ({"robot": {"workspace_min": [NAN, 0, 0]}}, "workspace_min[0] must be a finite number", None),
-    "base-pose-nan": ({"robot": {"base_pose": [0, -0.5, 0, NAN, 0, 0]}}, "base_pose[3] must be a finite number", None),
-    "place-pose-outside": ({"robot": {"place_pose": [2.0, 0, 0.2, 3.14, 0, 0]}}, "outside the workspace", None),
+CELLS = {  # id: (sections, message)
+    "robot-ip-5000-chars": ({"robot": {"ip": "1" * 5000}}, "robot.ip must be an IP address or a host name"),
+    "gripper-host-5000-chars": ({"gripper": {"host": "a" * 5000}}, "gripper.host must be an IP address or a host name"),
+    "gripper-timeout-inf": ({"gripper": {"timeout_s": INF}}, "timeout_s must be a finite number"),
+    "workspace-min-nan": ({"robot": {"workspace_min": [NAN, 0, 0]}}, "workspace_min[0] must be a finite number"),
+    "base-pose-nan": ({"robot": {"base_pose": [0, -0.5, 0, NAN, 0, 0]}}, "base_pose[3] must be a finite number"),
+    "place-pose-outside": ({"robot": {"place_pose": [2.0, 0, 0.2, 3.14, 0, 0]}}, "outside the workspace"),
 }
 MESHES = {  # id: (0.obj's bytes, message)
     "empty": (b"", "not a solid mesh"),
@@ -260,8 +246,8 @@ FILES = [
     item("settings-empty-yaml", lambda f: ["scene", "--objects", f.write("mine.yaml", ""), "--save", f("s.png")],
          "say which set it starts from with `base: SET`"),
     *(item(f"cell-{name}", lambda f, s=sections: ["real", "check", "--config", f.cell(**s), "--out", f("out")],
-           message, failing=failing)
-      for name, (sections, message, failing) in CELLS.items()),
+           message)
+      for name, (sections, message) in CELLS.items()),
     item("cell-binary", lambda f: ["real", "check", "--config", f.write("cell.yaml", BINARY)], "not a text file"),
     item("case-binary", lambda f: ["evaluate", "--objects", "blocks", "--policy", "pretrained", "--cases",
                                    f.write("case.txt", BINARY)], "not a text file"),
@@ -286,8 +272,7 @@ CATALOGUE = [
     item("real-run-target-xy-100", lambda f: ["real", "run", "--dry-run", "--config", f.cell(), "--out", f("out"),
                                               "--target-xy", "100", "-100"], "inside the workspace"),
     item("real-calibrate-method-bogus", lambda f: ["real", "calibrate", "--config", f.cell(), "--out", f("out"),
-                                                   "--method", "bogus"], "bogus",
-         failing="--method is read only after the views are taken: the line is 'cannot reach the Robotiq URCap'"),
+                                                   "--method", "bogus"], "unknown hand-eye method 'bogus'"),
     item("real-calibrate-pose-99", lambda f: ["real", "calibrate", "--config", f.cell([HOME, [99.0, 0, 0, 0, 0, 0]]),
                                               "--out", f("out")], "outside robot.joint_lower/joint_upper"),
     item("evaluate-cases-without-goals", lambda f: ["evaluate", "--objects", "blocks", "--policy", "pretrained",
@@ -296,16 +281,13 @@ CATALOGUE = [
     item("evaluate-case-on-another-set", lambda f: ["evaluate", "--objects", "teeth", "--policy", "pretrained",
                                                     "--cases", SHIPPED_CASE], "VPG's test cases hold blocks"),
     item("scene-case-on-another-set", lambda f: ["scene", "--objects", "teeth", "--case", SHIPPED_CASE,
-                                                 "--save", f("s.png")], "--case holds VPG blocks",
-         failing="the line blames --mesh-dir, which the user never gave: "
-                 "'--mesh-dir holds VPG block meshes: use --objects blocks, not teeth'"),
+                                                 "--save", f("s.png")], "--case holds VPG blocks"),
     item("case-pose-1e300-x", lambda f: ["scene", "--objects", "blocks", "--save", f("s.png"), "--case",
                                          f.write("case.txt", CASE_LINE + "4.obj 0.3 0.5 0.6 1e300 0.02 0.025 0 0 0\n")],
-         None, failing="OverflowError: cannot convert float infinity to integer, a traceback "
-                       "(read_case checks that numbers are finite, not that poses are in reach)"),
+         "position must lie within 10 m of VPG's origin"),
     item("case-pose-1e300-z", lambda f: ["scene", "--objects", "blocks", "--save", f("s.png"), "--case",
                                          f.write("case.txt", "0.obj 0.3 0.5 0.6 -0.45 0.02 1e300 0.3 -0.2 1.1\n")],
-         None, failing="accepted in silence: exit 0 and 'wrote s.png', the block 1e300 m above the table"),
+         "position must lie within 10 m of VPG's origin"),
 ]
 
 

@@ -45,9 +45,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from stablegrasp.cli.checks import MAX_STEPS, check_range
+    from stablegrasp.cli.checks import MAX_STEPS, check_range, check_seed
     from stablegrasp.storage import check_output
 
+    check_seed(args.seed)
     check_range("--repeats", args.repeats, 1, MAX_REPEATS)
     check_range("--scenes", args.scenes, 1, MAX_SCENES)
     check_range("--steps", args.steps, 2, MAX_STEPS)

@@ -8,6 +8,7 @@ and exit code 2; nothing a user can type produces a traceback.
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import os
 import sys
@@ -60,6 +61,14 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except UserError as exc:
         print(f"stablegrasp {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        if exc.errno != errno.ENAMETOOLONG:
+            raise
+        # Path.is_file() raises this on any path option; outputs are checked for it before work starts.
+        name = str(exc.filename or "")
+        print(f"stablegrasp {args.command}: error: file name too long ({len(name)} characters): {name[:40]}...",
+              file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)

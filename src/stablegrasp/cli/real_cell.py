@@ -13,7 +13,7 @@ import numpy as np
 
 from stablegrasp.errors import UserError
 from stablegrasp.hardware.cell_config import CellConfig
-from stablegrasp.storage import write_json
+from stablegrasp.storage import check_output, write_json
 
 if TYPE_CHECKING:  # imported where used: `stablegrasp real check` should not wait for torch
     from stablegrasp.geometry.heightmap import HeightmapGrid, Intrinsics, SurfaceBounds
@@ -119,6 +119,7 @@ def run_check(args: argparse.Namespace) -> int:
     from stablegrasp.hardware.cell_config import load_cell_config
     from stablegrasp.hardware.real_cell import open_cell
 
+    check_output(args.out, "--out", folder=True)
     cfg = load_cell_config(args.config)
     objects = load_config(cfg.objects)
     if args.camera_only:
@@ -168,8 +169,10 @@ def run_calibrate(args: argparse.Namespace) -> int:
     import yaml
 
     from stablegrasp.hardware.cell_config import load_cell_config
-    from stablegrasp.hardware.handeye import calibrate_views, load_views, save_hand_eye, save_views
+    from stablegrasp.hardware.handeye import calibrate_views, check_method, load_views, save_hand_eye, save_views
 
+    check_method(args.method)
+    check_output(args.out, "--out", folder=True)
     cfg = load_cell_config(args.config)
     if args.recorded:
         camera_matrix, distortion, images, flanges = load_views(args.recorded)

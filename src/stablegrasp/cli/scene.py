@@ -25,7 +25,6 @@ from stablegrasp.storage import write_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from stablegrasp.world.objects.blocks import DEFAULT_MESH_DIR
     from stablegrasp.world.scenes import PHASES
 
     p = sub.add_parser("scene", help="render a scene's side view and its target heightmap")
@@ -33,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
     p.add_argument("--phase", choices=PHASES, default="clutter", help="clutter (default) or the target alone")
     p.add_argument("--case", type=Path, help="a VPG test-case file instead of a generated scene (--objects blocks)")
-    p.add_argument("--mesh-dir", type=Path, default=DEFAULT_MESH_DIR, help="folder of the block meshes")
+    p.add_argument("--mesh-dir", type=Path, help="folder of the block meshes (default: the shipped VPG blocks)")
     p.add_argument("--goals", type=Path, help="goals.json naming each case's target (default: line 0)")
     p.add_argument("--save", required=True, type=Path, help="PNG to write")
     p.add_argument("--json", type=Path, help="also write the objects' ids, classes and poses here")
@@ -42,6 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from stablegrasp.geometry.entropy import heightmap_entropy
+    from stablegrasp.world.objects.blocks import DEFAULT_MESH_DIR
     from stablegrasp.world.scenes import load_vpg_case, make_scene
     from stablegrasp.world.sim import SimCell
 
@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     if args.case is not None:
         if cfg.name != "blocks":
             raise UserError(f"--case holds VPG blocks: use --objects blocks, not {args.objects}")
-        scene = load_vpg_case(args.case, args.mesh_dir, args.goals)
+        scene = load_vpg_case(args.case, args.mesh_dir or DEFAULT_MESH_DIR, args.goals)
     else:
         if args.goals is not None:
             raise UserError("--goals applies to --case only")

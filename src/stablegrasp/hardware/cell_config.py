@@ -10,7 +10,9 @@ See ``docs/cell.example.yaml`` for an annotated file.
 
 from __future__ import annotations
 
+import ipaddress
 import math
+import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -60,6 +62,7 @@ class RobotSettings:
     MAX_LINEAR_ACCELERATION = 150.0
 
     def validate(self) -> None:
+        _check_host("robot.ip", self.ip)
         if self.model not in ("ur5", "ur5e"):
             raise UserError(f"robot.model must be ur5 or ur5e, not {self.model!r}")
         _length(self, 6, "base_pose", "tcp_pose", "joint_lower", "joint_upper", "home_joints", "place_pose")
@@ -107,6 +110,8 @@ class GripperSettings:
     closed_position: int = 227
 
     def validate(self) -> None:
+        if self.host:
+            _check_host("gripper.host", self.host)
         for name in ("speed", "force", "open_position", "closed_position"):
             if not 0 <= getattr(self, name) <= 255:
                 raise UserError(f"gripper.{name} must be in 0..255, not {getattr(self, name)}")
@@ -253,3 +258,21 @@ def _length(obj: object, n: int, *names: str) -> None:
     for name in names:
         if len(getattr(obj, name)) != n:
             raise UserError(f"robot.{name} must have {n} numbers, not {len(getattr(obj, name))}")
+
+
+_HOST_LABEL = re.compile(r"(?!-)[A-Za-z0-9-]{1,63}(?<!-)")
+
+
+def _check_host(name: str, host: str) -> None:
+    """An IP address or a host name (RFC 1123: labels of 1-63 letters, digits and hyphens, 253
+    characters in all); anything else never reaches a socket."""
+    if not host:
+        return
+    try:
+        ipaddress.ip_address(host)
+        return
+    except ValueError:
+        pass
+    if len(host) > 253 or not all(_HOST_LABEL.fullmatch(label) for label in host.rstrip(".").split(".")):
+        raise UserError(f"{name} must be an IP address or a host name, not {host[:40]!r}"
+                        + ("..." if len(host) > 40 else ""))

@@ -98,14 +98,19 @@ def board_residuals(
     return residual_mm, residual_deg
 
 
+def check_method(method: str) -> None:
+    """``auto`` or one of :data:`METHODS`; a UserError otherwise (``real calibrate`` asks before any device opens)."""
+    if method != "auto" and method not in METHODS:
+        raise UserError(f"unknown hand-eye method {method!r}; choose auto or one of {', '.join(METHODS)}")
+
+
 def solve_hand_eye(
     base_T_flange: list[np.ndarray], camera_T_board: list[np.ndarray], method: str = "auto"
 ) -> HandEyeResult:
     """flange_T_camera from paired views; ``method`` one of :data:`METHODS` or ``auto`` (best residual)."""
     if len(base_T_flange) != len(camera_T_board) or len(base_T_flange) < 3:
         raise UserError(f"hand-eye calibration needs at least 3 paired views, got {len(camera_T_board)}")
-    if method != "auto" and method not in METHODS:
-        raise UserError(f"unknown hand-eye method {method!r}; choose auto or one of {', '.join(METHODS)}")
+    check_method(method)
     args = (
         [f[:3, :3] for f in base_T_flange],
         [f[:3, 3] for f in base_T_flange],

@@ -27,6 +27,8 @@ from scipy.spatial.transform import Rotation
 from stablegrasp.errors import UserError
 
 PARKED_Z = -1.0
+MAX_CASE_COORDINATE_M = 10.0  # VPG's cases lie within 1 m of its origin; farther is a typo, not a scene
+MAX_CASE_ANGLE_RAD = 100.0  # radians: sixteen turns, well past any angle a simulator writes
 
 
 @dataclass(frozen=True)
@@ -66,6 +68,11 @@ def read_case(path: Path) -> list[CaseObject]:
         rgb, xyz, euler = numbers[:3], numbers[3:6], numbers[6:]
         if np.any(rgb < 0) or np.any(rgb > 1):
             raise UserError(f"{where}: colour values must be in 0..1")
+        if xyz[2] >= PARKED_Z and np.any(np.abs(xyz) > MAX_CASE_COORDINATE_M):
+            raise UserError(f"{where}: position must lie within {MAX_CASE_COORDINATE_M:g} m of VPG's origin "
+                            f"(a line with Z below {PARKED_Z:g} is a parked object), not {xyz.tolist()}")
+        if np.any(np.abs(euler) > MAX_CASE_ANGLE_RAD):
+            raise UserError(f"{where}: Euler angles must lie within {MAX_CASE_ANGLE_RAD:g} rad")
         quat = Rotation.from_euler("XYZ", euler).as_quat(scalar_first=True)  # intrinsic XYZ = Rx Ry Rz
         objects.append(CaseObject(index, fields[0], tuple(rgb), xyz, quat))
     in_scene = np.array([o.position for o in objects if not o.parked])
