@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import json
 import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,6 +25,15 @@ class StepTimes:
     forward: float = 0.0  # both networks, all rotations, on the next heightmap
     backward: float = 0.0  # loss and optimiser step on the executed action
     replay: float = 0.0  # drawing and training on replayed samples
+
+    @contextmanager
+    def timing(self, part: str) -> Iterator[None]:
+        """Add the wall seconds of the ``with`` body to ``part``."""
+        started = time.perf_counter()
+        try:
+            yield
+        finally:
+            setattr(self, part, getattr(self, part) + time.perf_counter() - started)
 
 
 @dataclass

@@ -220,20 +220,11 @@ class Trainer:
         if "reset" in t.seconds:
             self.reset_seconds.append(t.seconds["reset"])
         d = t.action.decision
-        started = time.perf_counter()
-        predicted = float(self._learn([(t.heightmap, d.primitive, d.rotation, d.row, d.col, t.label)])[0])
-        times.backward = time.perf_counter() - started
+        with times.timing("backward"):
+            predicted = float(self._learn([(t.heightmap, d.primitive, d.rotation, d.row, d.col, t.label)])[0])
         self.replay.add(t.heightmap, d.primitive, d.rotation, d.row, d.col, t.label, abs(predicted - t.label))
-
-        started = time.perf_counter()
-        primitives = (Primitive.GRASP,) if self.progress.phase == 1 else (Primitive.GRASP, Primitive.PUSH)
-        for _ in range(lc.replay_ratio):
-            samples = [s for s in (self.replay.sample(self.rng, primitives) for _ in range(lc.replay_batch)) if s]
-            if samples:
-                q = self._learn([(s.heightmap, s.primitive, s.rotation, s.row, s.col, s.label) for s in samples])
-                for sample, value in zip(samples, q):
-                    self.replay.update_surprise(sample.index, abs(float(value) - sample.label))
-        times.replay = time.perf_counter() - started
+        with times.timing("replay"):
+            self._learn_from_replay()
         self.progress.times.append(times)
 
         if d.primitive == Primitive.GRASP:
@@ -247,6 +238,18 @@ class Trainer:
             if self.progress.step - self.last_checkpoint_step >= lc.checkpoint_every:
                 log.flush()
                 self.save()
+
+    def _learn_from_replay(self) -> None:
+        """``replay_ratio`` optimiser steps on batches drawn from replay (grasps only in phase 1),
+        each updating its samples' surprise."""
+        lc = self.cfg.learning
+        primitives = (Primitive.GRASP,) if self.progress.phase == 1 else (Primitive.GRASP, Primitive.PUSH)
+        for _ in range(lc.replay_ratio):
+            samples = [s for s in (self.replay.sample(self.rng, primitives) for _ in range(lc.replay_batch)) if s]
+            if samples:
+                q = self._learn([(s.heightmap, s.primitive, s.rotation, s.row, s.col, s.label) for s in samples])
+                for sample, value in zip(samples, q):
+                    self.replay.update_surprise(sample.index, abs(float(value) - sample.label))
 
     def _learn(self, samples: list[tuple[np.ndarray, int, int, int, int, float]]) -> np.ndarray:
         """One optimiser step on the summed Huber loss of (heightmap, primitive, k, row, col, label)
