@@ -40,7 +40,6 @@ from stablegrasp.policy.selection import (
     choose_primitive,
     gated_primitive,
     occupied_cells,
-    select,
 )
 from stablegrasp.primitive import Primitive
 from stablegrasp.storage import atomic_torch_save
@@ -121,14 +120,11 @@ class Agent:
         gated = gated_primitive(entropy, self.rule, heightmap, feasible) if self.rule.entropy_gate and not grasp_only else None
         push_q, grasp_q = self.q_maps(heightmap, push=not grasp_only and gated != Primitive.GRASP,
                                       grasp=gated != Primitive.PUSH)
-        greedy = select(push_q, grasp_q, heightmap, entropy, self.rule, excluded, feasible)
+        primitive = gated if gated is not None else choose_primitive(push_q, grasp_q, heightmap, entropy, self.rule, feasible)
+        greedy = best_pixel(primitive, push_q, grasp_q, heightmap, self.rule, excluded, feasible)
         if epsilon <= 0 or self.rng.random() >= epsilon:
             return Action(greedy, greedy, entropy, explored=False)
-        if push_q is None:
-            primitive = Primitive.GRASP
-        elif self.rule.entropy_gate:
-            primitive = choose_primitive(push_q, grasp_q, heightmap, entropy, self.rule, feasible)
-        else:
+        if push_q is not None and not self.rule.entropy_gate:  # VPG's exploration: a random primitive
             primitive = Primitive(int(self.rng.integers(2)))
         if self.method.name == "vpg":
             decision = best_pixel(primitive, push_q, grasp_q, heightmap, self.rule, excluded, feasible)
