@@ -1,16 +1,19 @@
 #!/usr/bin/env bash
 # Copy what a benchmark wrote into the tracked tree: weights into the package, JSON/PNG into benchmarks/.
-#   scripts/publish_benchmark.sh [RUNS_DIR [DEST]]    (default runs/benchmark -> benchmarks/diagnosis)
+#   scripts/publish_benchmark.sh [RUNS_DIR [DEST [--weights-with-results]]]
+#   (default runs/benchmark -> benchmarks/diagnosis; --weights-with-results: a second seed's run, whose
+#   weights stay beside its results and never replace the package's)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 runs=${1:-runs/benchmark}
 dest=${2:-benchmarks/diagnosis}
+ship=yes; [ "${3:-}" = "--weights-with-results" ] && ship=no
 for dir in "$runs"/*/*/; do
   set_name=$(basename "$(dirname "$dir")"); variant=$(basename "$dir")
   [ -f "$dir/evaluation.json" ] || continue
   mkdir -p "src/stablegrasp/weights/$set_name" "$dest/$set_name/$variant"
-  case $variant in  # the package ships the two methods; ablation weights stay with their results
-    ours|vpg) cp "$dir/weights.pt" "src/stablegrasp/weights/$set_name/$variant.pt" ;;
+  case $ship/$variant in  # the package ships the two methods; ablation weights stay with their results
+    yes/ours|yes/vpg) cp "$dir/weights.pt" "src/stablegrasp/weights/$set_name/$variant.pt" ;;
     *) cp "$dir/weights.pt" "$dest/$set_name/$variant/weights.pt" ;;
   esac
   cp "$dir/evaluation.json" "$dir/settings.json" "$dir/learning_curves.png" "$dest/$set_name/$variant/"
