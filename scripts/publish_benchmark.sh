@@ -20,13 +20,14 @@ for dir in "$runs"/*/*/; do
   for f in greedy_curve.json greedy_curve.png xu_cases.json; do [ -f "$dir/$f" ] && cp "$dir/$f" "$dest/$set_name/$variant/"; done
   gzip -nc "$dir/actions.jsonl" > "$dest/$set_name/$variant/actions.jsonl.gz"
 done
-for f in "$runs"/*/results.json "$runs"/*/learning_curves.png "$runs"/*/greedy_curves.png; do
-  [ -f "$f" ] || continue
-  s=$(basename "$(dirname "$f")"); mkdir -p "$dest/$s"; cp "$f" "$dest/$s/"
-done
+# every row rebuilt by this version's summary, so that the table has all of today's columns
 .venv/bin/python -c "
 import sys
 from pathlib import Path
 from stablegrasp.evaluation.benchmark import collect
-collect(Path(sys.argv[1]))" "$runs"
+collect(Path(sys.argv[1]), resummarise=True)" "$runs"
+for f in "$runs"/*/results.json "$runs"/*/learning_curves.png "$runs"/*/greedy_curves.png; do
+  [ -f "$f" ] || continue
+  s=$(basename "$(dirname "$f")"); mkdir -p "$dest/$s"; cp "$f" "$dest/$s/"
+done
 cp "$runs/results.json" "$runs/results.md" "$dest/"

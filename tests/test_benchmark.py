@@ -93,3 +93,16 @@ def test_xu_cases_get_their_own_section_of_the_table(tmp_path):
     table = (tmp_path / "results.md").read_text()
     assert "| blocks | ours | 30 | 96.7% [83-99] | 67.5% [52-80] | 2.50 | 97% / 68% | 97% / 68% |" in table
     assert "xu2021-case-00: completion / grasp" in table
+
+
+def test_publishing_rebuilds_rows_made_by_an_older_version(tmp_path):
+    run = tmp_path / "ycb" / "ours"
+    write_run(run, [(2, 3, True)] * 5)
+    old_row = {k: v for k, v in summarise_run(run).items() if k != "greedy_80_actions"}  # a 0.5.0 row
+    (tmp_path / "ycb" / "results.json").write_text(json.dumps(
+        {"version": "0.5.0", "steps": 15, "episodes": 1, "seed": 0, "variants": {"ours": old_row}}))
+    assert "greedy_80_actions" not in collect(tmp_path)["sets"]["ycb"]["variants"]["ours"]
+    results = collect(tmp_path, resummarise=True)
+    assert "greedy_80_actions" in results["sets"]["ycb"]["variants"]["ours"]
+    assert "greedy_80_actions" in json.loads((tmp_path / "ycb" / "results.json").read_text())["variants"]["ours"]
+    assert (tmp_path / "results.md").read_text().startswith("Benchmark (run by stablegrasp 0.5.0)")

@@ -190,14 +190,22 @@ def _earlier_variants(set_file: Path, episodes: int, seed: int) -> dict[str, Any
     return earlier["variants"]
 
 
-def collect(out: Path) -> dict[str, Any]:
+def collect(out: Path, *, resummarise: bool = False) -> dict[str, Any]:
     """DIR/results.json and DIR/results.md from every set's DIR/<set>/results.json.
 
+    ``resummarise``: first rebuild each set's rows from its run directories with this version's
+    :func:`summarise_run` (what ``scripts/publish_benchmark.sh`` does, so that a row has every column
+    of today's table whichever version ran the benchmark). The table names the version(s) that ran.
     One benchmark command per object set may run at a time (each writes its sets' files).
     """
     results: dict[str, Any] = {"version": __version__, "sets": {}}
     for set_file in sorted(out.glob("*/results.json")):
-        results["sets"][set_file.parent.name] = json.loads(set_file.read_text())
+        per_set = json.loads(set_file.read_text())
+        if resummarise:
+            per_set["variants"] = {name: summarise_run(set_file.parent / name) for name in per_set["variants"]
+                                   if (set_file.parent / name / "evaluation.json").is_file()}
+            write_json(set_file, per_set)
+        results["sets"][set_file.parent.name] = per_set
     write_json(out / "results.json", results)
     _write_table(results, out / "results.md")
     return results
@@ -299,7 +307,8 @@ def _write_table(results: dict[str, Any], path: Path) -> None:
         return " / ".join(str(counts.get(k, 0)) for k in GRASP_OUTCOMES)
 
     rows = [
-        f"Benchmark (stablegrasp {results['version']}): per set, every variant trained with the same seed and "
+        f"Benchmark (run by stablegrasp {', '.join(sorted({r.get('version', '?') for r in results['sets'].values()}))}): "
+        "per set, every variant trained with the same seed and "
         "action budget (a cap where a run stops at the convergence of its greedy curve), evaluated greedily "
         "on the same scenes (seeds 0..episodes-1, disjoint from training).",
         "",
