@@ -30,7 +30,12 @@ ou.RNG.setSeed(OMPL_SEED)
 # Joint-space distances are L2 over six joints in radians.
 PLANNER_RANGE = 0.6  # the longest RRT-Connect extension
 PLANNER_STEP = 0.02  # collision-check spacing of OMPL's motion validator (L2, radians)
-RECHECK_STEP = 0.005  # final re-check of every returned path (L-infinity, radians)
+# Final re-check of every returned path (L1, radians): with the checker's 5 mm padding, no point of
+# the arm within 1 m of its axes (the UR5e's reach plus the gripper) moves past the padding between
+# two checks, so a path that passes is collision-free at any resolution without padding. Measured
+# (tests/test_motion.py, STABLEGRASP_MOTION_RUNS=200): with L-infinity steps 2 of 200 plans around
+# a pillar failed that promise.
+RECHECK_STEP = 0.005
 
 
 @dataclass(frozen=True)

@@ -193,13 +193,16 @@ class CollisionChecker:
         return not self._counts[geoms[:, 0], geoms[:, 1]].any()
 
     def segment_valid(self, q0: np.ndarray, q1: np.ndarray, max_step: float) -> bool:
-        """Every configuration on the straight joint-space segment, at most ``max_step`` rad apart."""
+        """Every configuration on the straight joint-space segment, at most ``max_step`` rad apart in
+        the L1 norm (the sum over joints). A point r metres from every axis it turns about then moves
+        at most r * max_step between two checks, however many joints move at once; with the largest
+        joint step alone (L-infinity) six joints moving together could carry it several times as far."""
         q0, q1 = np.asarray(q0, dtype=float), np.asarray(q1, dtype=float)
-        n = max(1, int(np.ceil(np.max(np.abs(q1 - q0)) / max_step)))
+        n = max(1, int(np.ceil(np.sum(np.abs(q1 - q0)) / max_step)))
         return all(self.is_valid(q0 + (q1 - q0) * (i / n)) for i in range(n + 1))
 
     def path_valid(self, path: np.ndarray, max_step: float) -> bool:
-        """Every segment of a (K, dof) joint path, checked at ``max_step`` rad (L-infinity)."""
+        """Every segment of a (K, dof) joint path, checked at ``max_step`` rad (L1, as segment_valid)."""
         return all(self.segment_valid(a, b, max_step) for a, b in zip(path[:-1], path[1:]))
 
 
