@@ -110,8 +110,7 @@ class GripperSettings:
     closed_position: int = 227
 
     def validate(self) -> None:
-        if self.host:
-            _check_host("gripper.host", self.host)
+        _check_host("gripper.host", self.host)
         for name in ("speed", "force", "open_position", "closed_position"):
             if not 0 <= getattr(self, name) <= 255:
                 raise UserError(f"gripper.{name} must be in 0..255, not {getattr(self, name)}")
@@ -265,7 +264,7 @@ _HOST_LABEL = re.compile(r"(?!-)[A-Za-z0-9-]{1,63}(?<!-)")
 
 def _check_host(name: str, host: str) -> None:
     """An IP address or a host name (RFC 1123: labels of 1-63 letters, digits and hyphens, 253
-    characters in all); anything else never reaches a socket."""
+    characters in all), or empty (unset); anything else never reaches a socket."""
     if not host:
         return
     try:
