@@ -13,19 +13,13 @@ threshold (more pushes first) would buy grasp success; a flat profile says it wo
 from __future__ import annotations
 
 import argparse
-import gzip
 import json
 from pathlib import Path
 
 import numpy as np
 
 from stablegrasp.evaluation.metrics import rate
-
-
-def read_log(path: Path) -> list[dict]:
-    opener = gzip.open if path.suffix == ".gz" else open
-    with opener(path, "rt", encoding="utf-8") as f:
-        return [json.loads(line) for line in f if line.strip()]
+from stablegrasp.learning.outcomes import read_log
 
 
 def profile(lines: list[dict], bins: int) -> list[dict]:

@@ -11,28 +11,21 @@ nothing and grasps at the corners; see docs/diagnosis.md, "the canvas edge" and 
 from __future__ import annotations
 
 import argparse
-import gzip
 import json
 from pathlib import Path
+
+from stablegrasp.learning.outcomes import heightmap_pixels, read_log, run_log
 
 CORNER_PX = 3
 
 
-def read_actions(run: Path) -> list[dict]:
-    plain, packed = run / "actions.jsonl", run / "actions.jsonl.gz"
-    if plain.is_file():
-        text = plain.read_text(encoding="utf-8")
-    else:
-        with gzip.open(packed, "rt", encoding="utf-8") as f:
-            text = f.read()
-    return [json.loads(line) for line in text.splitlines() if line.strip()]
-
-
 def summary(run: Path) -> dict:
     settings = json.loads((run / "settings.json").read_text())
-    hm = settings["config"]["heightmap"]
-    n = int(round(hm["size_m"] / hm["resolution_m"]))
-    lines = read_actions(run)
+    n = heightmap_pixels(settings)
+    log = run_log(run)
+    if log is None:
+        raise SystemExit(f"{run}: no actions.jsonl or actions.jsonl.gz")
+    lines = read_log(log)
     grasps = [x for x in lines if x["primitive"] == "grasp"]
     corner = [x for x in grasps if min(x["pixel"][0], n - 1 - x["pixel"][0]) <= CORNER_PX
               and min(x["pixel"][1], n - 1 - x["pixel"][1]) <= CORNER_PX]

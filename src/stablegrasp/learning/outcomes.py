@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stablegrasp.config import HeightmapConfig
 from stablegrasp.world.env import refusal_kind
 
 
@@ -25,6 +26,16 @@ def read_log(path: Path) -> list[dict]:
     opener = gzip.open if path.suffix == ".gz" else open
     with opener(path, "rt") as f:
         return [json.loads(line) for line in f if line.strip()]
+
+
+def run_log(run: Path) -> Path | None:
+    """A run directory's action log: ``actions.jsonl``, or the published ``actions.jsonl.gz``."""
+    return next((run / name for name in ("actions.jsonl", "actions.jsonl.gz") if (run / name).is_file()), None)
+
+
+def heightmap_pixels(settings: dict) -> int:
+    """Heightmap cells a side of the run whose settings.json this is."""
+    return HeightmapConfig(**settings["config"]["heightmap"]).pixels
 
 
 def outcome_of(line: dict) -> str:
@@ -71,12 +82,11 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("run", type=Path, help="run directory (settings.json, actions.jsonl[.gz])")
     p.add_argument("--last", type=int, default=400, help="grasps in clutter to look at (default 400)")
     args = p.parse_args(argv)
-    log = next((args.run / name for name in ("actions.jsonl", "actions.jsonl.gz") if (args.run / name).is_file()), None)
+    log = run_log(args.run)
     settings = args.run / "settings.json"
     if log is None or not settings.is_file():
         raise SystemExit(f"{args.run}: not a run directory (needs settings.json and actions.jsonl)")
-    pixels = json.loads(settings.read_text())["config"]["heightmap"]
-    n = int(round(pixels["size_m"] / pixels["resolution_m"]))
+    n = heightmap_pixels(json.loads(settings.read_text()))
     print(json.dumps(summarise_log(read_log(log), n, args.last), indent=2))
 
 
