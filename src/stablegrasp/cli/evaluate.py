@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     from stablegrasp.config import load_config
     from stablegrasp.cli.checks import check_range
     from stablegrasp.evaluation.evaluate import (
-        CASE_TRIAL_SEEDS, EvalSetup, case_jobs, evaluation_seeds, load_agent, per_case, report, seeded_jobs, xu_case_files,
+        CASE_TRIAL_SEEDS, EvalSetup, case_jobs, evaluation_seeds, load_agent, report, seeded_jobs, xu_case_files,
     )
     from stablegrasp.cluster import check_workers
     from stablegrasp.policy.agent import resolve_policy
@@ -104,10 +104,9 @@ def run(args: argparse.Namespace) -> int:
         jobs = list(seeded_jobs(seeds))
         where = {"seeds": [seeds[0], seeds[-1]]}
     records = run_jobs(setup, agent, jobs, args.workers, args.ray_address, progress=not args.quiet)
-    result = report(cfg, agent, records, policy=str(weights), depth_noise=args.depth_noise,
-                    entropy_threshold_override=args.entropy_threshold, **where)
+    result = report(cfg, agent, records, case_jobs_run=jobs if cases else None, policy=str(weights),
+                    depth_noise=args.depth_noise, entropy_threshold_override=args.entropy_threshold, **where)
     if cases:
-        result["per_case"] = per_case(records, jobs)
         print(case_table(result["per_case"]))
     print_summary(result)
     if args.json:

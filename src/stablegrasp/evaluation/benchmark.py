@@ -46,7 +46,6 @@ from stablegrasp.evaluation.evaluate import (
     evaluate,
     evaluation_seeds,
     greedy_curve_evaluator,
-    per_case,
     report,
     seeded_jobs,
     xu_case_files,
@@ -119,8 +118,8 @@ def evaluate_cases(cfg: ObjectSetConfig, run_dir: Path, trials: int, progress: b
     env, agent = EvalSetup(cfg, run_dir / "weights.pt", make_env=make_env).build()
     jobs = case_jobs(cases, trials=trials)
     records = evaluate(env, agent, jobs, total=len(jobs), progress=progress)
-    result = report(cfg, agent, records, policy=str(run_dir), cases=[c.name for c in cases], trials=trials)
-    write_json(path, {**result, "per_case": per_case(records, jobs)})
+    write_json(path, report(cfg, agent, records, case_jobs_run=jobs, policy=str(run_dir),
+                            cases=[c.name for c in cases], trials=trials))
 
 
 def _run_variant_task(*args: Any, **kwargs: Any) -> dict[str, Any]:

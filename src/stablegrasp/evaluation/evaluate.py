@@ -281,9 +281,12 @@ def per_case(records: Sequence[EpisodeRecord], jobs: Sequence[Job]) -> dict[str,
             for name, group in trials.items()}
 
 
-def report(cfg: ObjectSetConfig, agent: Agent, records: list[EpisodeRecord], **settings) -> dict:
-    """The JSON of an evaluation: the metrics of :mod:`stablegrasp.evaluation.metrics`, the episodes, the settings, the version."""
-    return {
+def report(cfg: ObjectSetConfig, agent: Agent, records: list[EpisodeRecord], *,
+           case_jobs_run: Sequence[Job] | None = None, **settings) -> dict:
+    """The JSON of an evaluation: the metrics of :mod:`stablegrasp.evaluation.metrics`, the episodes, the
+    settings, the version; with ``case_jobs_run`` (the case jobs the records came from, in order), each
+    case's metrics under ``per_case`` (:func:`per_case`)."""
+    result = {
         **summarise(records),
         "object_set": cfg.name,
         "method": agent.method.name,
@@ -292,6 +295,9 @@ def report(cfg: ObjectSetConfig, agent: Agent, records: list[EpisodeRecord], **s
         "per_episode": [vars(r) for r in records],
         "version": __version__,
     }
+    if case_jobs_run is not None:
+        result["per_case"] = per_case(records, case_jobs_run)
+    return result
 
 
 def shipped_vpg_assets() -> Path:
