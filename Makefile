@@ -29,10 +29,13 @@ $(STAMP): pyproject.toml constraints.txt
 demo: $(STAMP)
 	$(BIN)/stablegrasp demo --objects suspension --seed 0 --out runs/demo --json runs/demo/summary.json
 
+# The type check runs beside the suite, and the suite on two workers: most of its wall time is waiting
+# (Ray starting, subprocesses), not computing.
 test: $(STAMP)
 	$(BIN)/lint-imports
-	$(BIN)/mypy
-	$(BIN)/python -m pytest
+	$(BIN)/mypy & types=$$!; \
+	$(BIN)/python -m pytest -n 2 --dist loadgroup; tests=$$?; \
+	wait $$types || exit 1; exit $$tests
 
 clean:
 	rm -rf $(VENV) runs
