@@ -14,7 +14,7 @@ import pytest
 
 from stablegrasp.config import load_config
 from stablegrasp.errors import UserError
-from stablegrasp.geometry.heightmap import HeightmapGrid, yaw_of_rotation
+from stablegrasp.geometry.heightmap import HeightmapGrid, SurfaceBounds, yaw_of_rotation
 from stablegrasp.interfaces import ObjectState
 from stablegrasp.learning.rewards import make_reward
 from stablegrasp.method import Method
@@ -203,6 +203,20 @@ def test_a_target_knocked_out_of_the_cameras_reach_fails_the_episode(cfg):
     _, reward, terminated, truncated, info = env.step((Primitive.PUSH, 0, 5, 5))
     assert terminated and not truncated and not info["success"]
     assert "wrist camera" in info["lost"] and reward == 0.0
+
+
+def test_a_target_pushed_out_of_the_bin_fails_the_episode(cfg):
+    env = make_env(cfg)
+    env.sim.surface_bounds = SurfaceBounds((-0.127, 0.127), (-0.127, 0.127))
+    env.reset(seed=0)
+    env.sim.xy[0][:] = (0.03, 0.19)  # over the +y wall, still in the camera's reach
+    _, reward, terminated, truncated, info = env.step((Primitive.PUSH, 0, 5, 5))
+    assert terminated and not truncated and not info["success"]
+    assert "left the work surface" in info["lost"]
+    env.reset(seed=0)
+    env.sim.xy[0][:] = (0.03, 0.12)  # against the wall's inner face: on the floor, the episode goes on
+    _, _, terminated, _, info = env.step((Primitive.PUSH, 0, 5, 5))
+    assert not terminated and info["lost"] is None
 
 
 @pytest.mark.parametrize("executed, held, detected, expected", [

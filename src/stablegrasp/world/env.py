@@ -11,8 +11,8 @@ the mapping the real cell uses too.
 After the primitive the cell re-captures around the target's new position; the reward function
 (pluggable, :mod:`stablegrasp.learning.rewards`) sees both heightmaps and the ground truth. An object
 held by a grasp is removed from the scene; a held target ends the episode (``terminated``, success);
-a target that left the work cell, or lies where the wrist camera cannot be brought above it, ends
-it too (failure). ``cfg.action_budget`` actions truncate it.
+a target that left the work cell, lies where the wrist camera cannot be brought above it, or whose
+centre lies outside the work surface (pushed out of a bin), ends it too (failure). ``cfg.action_budget`` actions truncate it.
 A refused primitive changes nothing but still costs an action.
 
 ``info`` holds the ground truth: target_id, held_id, target_held, drift_mm, rotation_deg,
@@ -231,6 +231,11 @@ class GraspEnv(gym.Env):
             # The action knocked the target where the wrist camera cannot look: the episode fails.
             # The view is unknown, so the "after" state repeats the "before" one (no push reward).
             lost = str(exc)
+        bounds = self.sim.surface_bounds
+        if lost is None and center is not None and bounds is not None and not bounds.contains(*center):
+            # Pushed over a bin wall: every action on it would reach into the wall, and the cell
+            # refuses each one, so an episode that went on would spend its budget on refusals.
+            lost = f"the target left the work surface: its centre at ({center[0]:.3f}, {center[1]:.3f}) m is outside it"
         seconds = {"primitive": captured - started, "capture": time.perf_counter() - captured}
         entropy_after = heightmap_entropy(self._heightmap, self.cfg.entropy)
         name = Primitive(primitive).name.lower()
