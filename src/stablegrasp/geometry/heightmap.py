@@ -74,8 +74,10 @@ def depth_to_world(depth: np.ndarray, intrinsics: Intrinsics, world_T_camera: np
     (rows, cols) rectangle), one per pixel.
 
     ``depth``: (H, W) metres along the optical axis; 0, negative, NaN and inf mark invalid pixels.
-    A pixel's world point is t + z R (x/z, y/z, 1), with its ray's x/z, y/z cached per intrinsics:
-    float32 throughout and no matrix product, which for a 1280x720 frame took most of the time.
+    A pixel's world point is t + z R (x/z, y/z, 1). Its ray's x/z depends on the column alone and y/z
+    on the row alone, so each world axis's ray component R_i (x/z, y/z, 1) is an outer sum of a row
+    and a column vector: one pass over the frame per axis, not four (a 1280x720 frame spent most of
+    its time there). The result is a transposed (3, M) array: each axis's M values lie together.
     """
     z = np.asarray(depth, dtype=np.float32)
     if z.shape != (intrinsics.height, intrinsics.width):
@@ -85,14 +87,20 @@ def depth_to_world(depth: np.ndarray, intrinsics: Intrinsics, world_T_camera: np
     with np.errstate(invalid="ignore"):
         valid = (z > 0) & (z < np.inf)  # False for NaN
     zv = z[valid]
-    xn, yn = (r[region][valid] for r in _normalised_rays(intrinsics))
+    xn, yn = (r[region] for r in _normalised_rays(intrinsics))
+    ray_x, ray_y = xn[0], yn[:, 0]  # per column, per row
     rotation = np.asarray(world_T_camera[:3, :3], dtype=np.float32)
     translation = np.asarray(world_T_camera[:3, 3], dtype=np.float32)
-    points = np.empty((len(zv), 3), np.float32)
+    points = np.empty((3, len(zv)), np.float32)
     for axis in range(3):
         r = rotation[axis]
-        points[:, axis] = zv * (r[0] * xn + r[1] * yn + r[2]) + translation[axis]
-    return points
+        component = (r[0] * ray_x)[None, :] + (r[1] * ray_y)[:, None]
+        component += r[2]
+        along = component[valid]
+        along *= zv
+        along += translation[axis]
+        points[axis] = along
+    return points.T
 
 
 def project_to_image(points_world: np.ndarray, intrinsics: Intrinsics,
