@@ -13,6 +13,8 @@ from stablegrasp.hardware.realsense import RealSenseCamera
 from stablegrasp.hardware.robotiq import RobotiqGripper
 from stablegrasp.hardware.ur_arm import Gripper, URArm
 from stablegrasp.interfaces import ArmWithGripper, DepthCamera, GroundTruth
+from stablegrasp.task.planner import Workcell
+from stablegrasp.task.real_workcell import CellArm, RealWorkcell
 from stablegrasp.world.arm import SimArm
 from stablegrasp.world.cameras import WristDepthCamera
 from stablegrasp.world.primitives import PlanningArm
@@ -62,3 +64,18 @@ def robotiq_gripper(gripper: RobotiqGripper) -> Gripper:
 
 def realsense_camera(camera: RealSenseCamera) -> DepthCamera:
     return camera
+
+
+# The real cell behind the task planner (task/).
+
+
+def ur_arm_in_workcell(arm: URArm) -> CellArm:
+    return arm
+
+
+def dry_run_arm_in_workcell(arm: DryRunArm) -> CellArm:
+    return arm
+
+
+def real_workcell(cell: RealWorkcell) -> Workcell:
+    return cell

@@ -1,9 +1,11 @@
 """One greedy decision on a heightmap, as every command that decides without training takes it.
 
-`real run` (live and ``--replay``) and `record --policy` go through :func:`decide`, so a recorded
-frame replayed gives the decision the cell would have taken: the feasible actions of the work
+`real run --replay` and `record --policy` go through :func:`decide`: the feasible actions of the work
 surface's fixtures (:func:`~stablegrasp.geometry.feasibility.action_mask`, as the simulated env's),
-the greedy action of :meth:`~stablegrasp.policy.agent.Agent.act`, its world pose.
+the greedy action of :meth:`~stablegrasp.policy.agent.Agent.act`, its world pose. The live `real run`
+decides in the task planner (:mod:`stablegrasp.task.planner`), which takes the same three steps and
+only excludes actions already refused or without effect in the same state, so a recorded frame
+replayed gives the decision the cell would have taken first there.
 """
 
 from __future__ import annotations

@@ -8,9 +8,12 @@
     stablegrasp real run       --replay DIR [--target-xy X Y] [--policy ...] [--method ...] [--out DIR]
 
 A device that cannot be reached, a safety stop or a refused motion ends the command with one line on
-stderr and exit code 2. ``run --replay`` reads a recording (:mod:`stablegrasp.recording`) instead of
-the cell and opens no device, so it takes no ``--config``: the recording carries the object set, the
-camera and the work surface. See docs/real-cell.md.
+stderr and exit code 2. ``run`` is the task planner on the cell
+(:class:`~stablegrasp.task.real_workcell.RealWorkcell`); ``--target CLASS`` is refused, before any
+device opens, for want of a classifier of the real objects (the module's docstring says what is
+missing): give the target's place, ``--target-xy``. ``run --replay`` reads a recording
+(:mod:`stablegrasp.recording`) instead of the cell and opens no device, so it takes no ``--config``:
+the recording carries the object set, the camera and the work surface. See docs/real-cell.md.
 """
 
 from __future__ import annotations
@@ -20,7 +23,6 @@ from pathlib import Path
 
 from stablegrasp.cli.real_cell import run_calibrate, run_check, run_demo
 from stablegrasp.cli.real_recordings import MAX_FRAMES, run_record, run_replay
-from stablegrasp.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -64,7 +66,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     """`real run`: on the cell's devices, or on a recording with ``--replay``."""
-    if args.target:
-        raise UserError("--target CLASS needs perception of the real cell's objects, which this version does "
-                        "not have yet; give the target's centre with --target-xy X Y")
+    from stablegrasp.task.real_workcell import refuse_class_target
+
+    refuse_class_target(args.target)  # before any device opens or any recording is read
     return (run_replay if args.replay is not None else run_demo)(args)

@@ -1,12 +1,16 @@
 """`stablegrasp real check|calibrate|run` on the devices of a real cell, and what the recordings share
-with them (:mod:`stablegrasp.cli.real_recordings`)."""
+with them (:mod:`stablegrasp.cli.real_recordings`).
+
+Only wiring and reports here: `real run` is the task planner (:mod:`stablegrasp.task.planner`) on a
+:class:`~stablegrasp.task.real_workcell.RealWorkcell`, the views and heightmaps of the wrist camera are
+:mod:`stablegrasp.hardware.wrist_view`'s."""
 
 from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -16,10 +20,7 @@ from stablegrasp.hardware.cell_config import CellConfig
 from stablegrasp.storage import check_output, write_json
 
 if TYPE_CHECKING:  # imported where used: `stablegrasp real check` should not wait for torch
-    from stablegrasp.geometry.heightmap import HeightmapGrid, Intrinsics, SurfaceBounds
-
-# Camera pose when capturing: OpenCV axes with the optical axis straight down, image x along world x.
-_LOOK_DOWN = np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]])
+    from stablegrasp.task.planner import TargetReport
 
 
 def _hardware_errors_are_user_errors(func):
@@ -49,20 +50,6 @@ def _heightmap_png(path: Path, heightmap: np.ndarray, max_height_m: float) -> No
 def _depth_png(path: Path, depth: np.ndarray) -> None:
     """A depth image (metres) as a 16-bit PNG in millimetres, as the RealSense tools write it."""
     cv2.imwrite(str(path), np.clip(depth * 1000, 0, 65535).astype(np.uint16))
-
-
-def _heightmap(depth: np.ndarray, intrinsics: Intrinsics, world_T_camera: np.ndarray, grid: HeightmapGrid,
-               surface_z_m: float, bounds: SurfaceBounds | None, min_range_m: float | None = None) -> np.ndarray:
-    """The heightmap of a depth image (metres) taken from ``world_T_camera``, over the work surface
-    at ``surface_z_m`` within ``bounds``; a UserError for depth that is not in metres or holds
-    nothing. ``min_range_m``, for a camera looking straight down: nothing lies higher than its
-    height less this, so only the pixels that can see the box's column are back-projected."""
-    from stablegrasp.geometry.heightmap import check_depth_units, heightmap_from_depth
-
-    above = float(world_T_camera[2, 3]) - surface_z_m
-    check_depth_units(depth, max(above, 0.05))
-    top = None if min_range_m is None else max(above - min_range_m, 0.01)
-    return heightmap_from_depth(depth, intrinsics, world_T_camera, grid, surface_z_m, bounds, top)
 
 
 def _axis_on_surface(world_T_camera: np.ndarray, surface_z_m: float) -> tuple[float, float]:
@@ -118,6 +105,7 @@ def run_check(args: argparse.Namespace) -> int:
     from stablegrasp.geometry.heightmap import HeightmapGrid
     from stablegrasp.hardware.cell_config import load_cell_config
     from stablegrasp.hardware.real_cell import open_cell
+    from stablegrasp.hardware.wrist_view import wrist_heightmap
 
     check_output(args.out, "--out", folder=True)
     cfg = load_cell_config(args.config)
@@ -147,7 +135,7 @@ def run_check(args: argparse.Namespace) -> int:
         pose = cell.camera.pose()
         centre = _axis_on_surface(pose, cfg.surface_z_m)
         grid = HeightmapGrid(objects.heightmap, centre)
-        hm = _heightmap(depth, cell.camera.intrinsics, pose, grid, cfg.surface_z_m, cfg.surface_bounds)
+        hm = wrist_heightmap(depth, cell.camera.intrinsics, pose, grid, cfg.surface_z_m, cfg.surface_bounds)
         _heightmap_png(args.out / "heightmap.png", hm, objects.entropy.max_height_m)
         print(f"heightmap: centred at {np.round(centre, 3).tolist()} m, max {np.nanmax(hm, initial=0.0) * 1000:.1f} mm, "
               f"{(np.nan_to_num(hm) > 0).mean() * 100:.1f}% occupied, {np.isnan(hm).mean() * 100:.1f}% unknown "
@@ -212,84 +200,66 @@ def run_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _view_joints(arm, cfg, objects, flange_T_camera: np.ndarray, centre: tuple[float, float]) -> np.ndarray:
-    """Joints that put the wrist camera capture_height_m above ``centre``, looking straight down."""
-    world_T_camera = np.eye(4)
-    world_T_camera[:3, :3] = _LOOK_DOWN
-    world_T_camera[:3, 3] = (*centre, cfg.surface_z_m + objects.camera.capture_height_m)
-    world_T_tcp = world_T_camera @ np.linalg.inv(flange_T_camera) @ arm.flange_T_tcp
-    return arm.inverse_kinematics(world_T_tcp)
-
-
 @_hardware_errors_are_user_errors
 def run_demo(args: argparse.Namespace) -> int:
-    from stablegrasp.cli.decision import decide, describe, recorded, save_decision_image
+    """`real run` on the cell: the task planner on a :class:`~stablegrasp.task.real_workcell.RealWorkcell`
+    (``--dry-run``: one decision, every motion checked and recorded, none sent). Writes a decision
+    image per decision and run.json. Every value bound for the robot is checked before a device opens."""
+    from stablegrasp.cli.decision import save_decision_image
     from stablegrasp.config import load_config
-    from stablegrasp.geometry.heightmap import HeightmapGrid
-    from stablegrasp.hardware.cell_config import load_cell_config, pose_matrix
+    from stablegrasp.hardware.cell_config import load_cell_config
     from stablegrasp.hardware.dry_run import DryRunArm
     from stablegrasp.hardware.handeye import load_hand_eye
     from stablegrasp.hardware.real_cell import open_cell
     from stablegrasp.policy.agent import Agent, resolve_policy
-    from stablegrasp.primitive import Primitive
-    from stablegrasp.storage import check_output
-    from stablegrasp.world import primitives
+    from stablegrasp.task.planner import TaskPlanner
+    from stablegrasp.task.real_workcell import RealWorkcell, check_view, target_centre
 
     if args.config is None:
         raise UserError("give the cell's settings, --config cell.yaml (or decide on a recording: --replay DIR)")
     cfg = load_cell_config(args.config)
     objects = load_config(cfg.objects)
-    centre = _target_centre(args.target_xy, cfg)
+    centre = target_centre(args.target_xy, cfg)
     check_output(args.out, "--out", folder=True)
-    agent = Agent.load(resolve_policy(args.policy, objects.name, args.method), objects)
     flange_T_camera = load_hand_eye(cfg.path(cfg.hand_eye_file))
+    check_view(cfg, objects, flange_T_camera, centre)
+    agent = Agent.load(resolve_policy(args.policy, objects.name, args.method), objects)
     args.out.mkdir(parents=True, exist_ok=True)
-    steps = []
+    plan = objects.replace(action_budget=1) if args.dry_run else objects  # a dry run changes nothing: one decision
+
+    def on_decision(step, heightmap, grid, action, pose) -> None:
+        save_decision_image(args.out / f"decision_{step:02d}.png", agent, heightmap, action)
+
     with open_cell(cfg) as cell:
         arm = DryRunArm(cell.arm) if args.dry_run else cell.arm
-        grid = HeightmapGrid(objects.heightmap, centre)
-        budget = 1 if args.dry_run else objects.action_budget  # a dry run changes nothing: one decision
-        held = False
-        p = objects.primitive
-        for step in range(budget):
-            arm.move_joints(_view_joints(arm, cfg, objects, flange_T_camera, centre)[None])
-            # A dry run captures from where the arm really is (it never moved): start it at the view pose.
-            camera = cell.camera
-            hm = _heightmap(camera.capture(), camera.intrinsics, camera.pose(), grid, cfg.surface_z_m,
-                            cfg.surface_bounds, objects.camera.min_range_m)
-            action, (x, y, z, yaw) = decide(agent, hm, grid, cfg.surface_z_m, cfg.surface_bounds)
-            decision = recorded(action, (x, y, z, yaw))
-            save_decision_image(args.out / f"decision_{step:02d}.png", agent, hm, action)
-            print(f"step {step}: {describe(decision, agent.rule.threshold)}")
-            run = primitives.grasp if action.decision.primitive == Primitive.GRASP else primitives.push
-            result = run(arm, x, y, z, yaw, p)
-            if result.refused:
-                print(f"step {step}: {decision.primitive} refused before moving: {result.refused}")
-            held = decision.primitive == "grasp" and result.object_detected and arm.state().object_detected
-            steps.append({"step": step, "primitive": decision.primitive, "entropy": action.entropy,
-                          "pose": [x, y, z, yaw], "refused": result.refused, "held": held})
-            if held:
-                place = pose_matrix(cfg.robot.place_pose)
-                primitives.place(arm, place[0, 3], place[1, 3], place[2, 3], p)
-                print(f"step {step}: target held and placed")
-                break
-        report = {"dry_run": args.dry_run, "target_xy": centre, "success": held, "actions": len(steps), "steps": steps}
-        if isinstance(arm, DryRunArm):
-            report["motions"] = arm.motions
+        workcell = RealWorkcell(arm, cell.camera, cfg, objects, flange_T_camera, centre)
+        reports = TaskPlanner(workcell, agent, plan, on_decision=on_decision).run()
+        motions = arm.motions if isinstance(arm, DryRunArm) else None
+    report = _run_report(args.dry_run, centre, reports, motions)
     write_json(args.out / "run.json", report)
-    print(f"{'dry run' if args.dry_run else 'run'}: {len(steps)} action(s), target held: {held} -> {args.out / 'run.json'}")
+    print(f"{'dry run' if args.dry_run else 'run'}: {report['actions']} action(s), target grasped and placed: "
+          f"{report['success']} -> {args.out / 'run.json'}")
     return 0
 
 
-def _target_centre(target_xy: Sequence[float] | None, cfg: CellConfig) -> tuple[float, float]:
-    """The heightmap's centre for ``real run``: ``--target-xy`` (default the origin), finite and inside the
-    workspace's x, y; checked before any device opens."""
-    centre = (float(target_xy[0]), float(target_xy[1])) if target_xy else (0.0, 0.0)
-    lo, hi = cfg.robot.workspace_min, cfg.robot.workspace_max
-    if not all(np.isfinite(centre)) or not (lo[0] <= centre[0] <= hi[0] and lo[1] <= centre[1] <= hi[1]):
-        raise UserError(f"--target-xy {list(centre)} must be finite and inside the workspace's x, y "
-                        f"({lo[0]}..{hi[0]}, {lo[1]}..{hi[1]} m); nothing was opened")
-    return centre
+def _run_report(dry_run: bool, centre: tuple[float, float], reports: list[TargetReport],
+                motions: list[dict[str, Any]] | None) -> dict[str, Any]:
+    """run.json: the target's outcome and, per action, the planner's step record (``held``: the
+    gripper held something after the lift); a dry run adds the motions it would have made."""
+    from dataclasses import asdict
+
+    (target,) = reports  # the one target of --target-xy: the workcell always reports it at first
+    steps = []
+    for s in target.steps:
+        step = asdict(s)
+        step["held"] = step.pop("holding")
+        steps.append(step)
+    report = {"dry_run": dry_run, "target_xy": centre, "success": target.success, "ended": target.ended,
+              "actions": target.actions, "pushes": target.pushes, "grasps": target.grasps,
+              "placed_neighbours": target.placed_neighbours, "steps": steps}
+    if motions is not None:
+        report["motions"] = motions
+    return report
 
 
 def _check_target_xy(target_xy: Sequence[float] | None) -> None:

@@ -16,7 +16,6 @@ from stablegrasp.cli.real_cell import (
     _camera_line,
     _check_target_xy,
     _hardware_errors_are_user_errors,
-    _heightmap,
 )
 from stablegrasp.errors import UserError
 from stablegrasp.storage import write_json
@@ -120,6 +119,7 @@ def frame_heightmap(recording: Recording, frame: Frame, objects: ObjectSetConfig
     optical axis meets the work surface. A UserError naming the frame for a frame without a pose,
     a centre off the image, or depth that holds nothing or is not in metres."""
     from stablegrasp.geometry.heightmap import HeightmapGrid
+    from stablegrasp.hardware.wrist_view import wrist_heightmap
 
     h, where = recording.header, str(recording.folder / frame.depth)
     pose = frame.world_T_camera
@@ -135,7 +135,8 @@ def frame_heightmap(recording: Recording, frame: Frame, objects: ObjectSetConfig
     grid = HeightmapGrid(objects.heightmap, centre)
     depth = recording.depth_m(frame)
     try:
-        hm = _heightmap(depth, h.intrinsics, pose, grid, h.surface_z_m, h.surface_bounds, objects.camera.min_range_m)
+        hm = wrist_heightmap(depth, h.intrinsics, pose, grid, h.surface_z_m, h.surface_bounds,
+                             objects.camera.min_range_m)
     except UserError as exc:  # the depth checks' message names no file
         raise UserError(f"{where}: {exc}") from None
     return hm, grid, centred_on

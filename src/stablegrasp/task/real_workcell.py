@@ -1,0 +1,151 @@
+"""The real cell behind the task planner's :class:`~stablegrasp.task.planner.Workcell`.
+
+The devices of :class:`~stablegrasp.hardware.real_cell.RealCell`: the UR arm (or a
+:class:`~stablegrasp.hardware.dry_run.DryRunArm` around it, which checks and records every motion and
+sends none), the Robotiq gripper through the arm, the wrist RealSense. Frames: world (origin at the
+centre of the work surface, z up, metres), as everywhere (:mod:`stablegrasp.interfaces`).
+
+- ``move_camera_above``: the joints that put the wrist camera ``capture_height_m`` above the point,
+  looking straight down (:func:`~stablegrasp.hardware.wrist_view.view_joints`, the controller's inverse
+  kinematics), one joint move checked against the joint limits and the workspace box before it is
+  sent. A refused view is the planner's reason to end the attempt, not a crash. No collision
+  planning: the real cell has no model of its scene, as before the planner drove it.
+- ``capture``: the heightmap of one depth frame from where the camera is
+  (:func:`~stablegrasp.hardware.wrist_view.wrist_heightmap`, back-projecting only the pixels that can
+  see the heightmap's column). A dry run never moves, so it captures from where the arm really is.
+- ``grasp`` / ``push``: :mod:`stablegrasp.world.primitives`, the same functions the simulator runs.
+  ``holding`` is the gripper's own object detection after the lift and hold (a part that slipped out
+  reads as none), and only after the fingers stopped on something while closing.
+- ``place_held``: :func:`~stablegrasp.world.primitives.place` at ``robot.place_pose``; a refused place
+  leaves an object in the gripper, so it stops the run (MotionRefused) instead of going on.
+- ``look``: the target the user placed with ``--target-xy``, as one detection of class
+  ``unknown``, until a grasp has held something and it has been placed. No camera here tells the
+  target from a neighbour, so a placed object is taken to be gone from there and the planner decides
+  whether it was the target (the grasp was on the occupied region at the heightmap's centre); if it
+  was not, the planner goes on at the target's last place, where the heightmap still shows it.
+
+``--target CLASS`` is refused (:func:`refuse_class_target`), before any device opens. The wrist
+camera does give a colour image in the depth's pixels, with its pose (``camera.align_to: color``),
+but :func:`stablegrasp.perception.detect.perceive` needs two things the real cell does not have:
+the same camera's image of the *empty* cell from the same pose (its foreground is the colour
+difference from it; the simulator renders one before loading the objects, see
+:class:`~stablegrasp.task.sim_workcell.SideView`), and the objects' colours as that camera sees them
+(its class prototypes are the models' rendered RGB, :mod:`stablegrasp.perception.appearance`, not the
+real parts' under the cell's lights). Classifying on the wrist camera would need both recorded and a
+check on real images; until then the target is given by its place.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Protocol
+
+import numpy as np
+
+from stablegrasp.config import ObjectSetConfig
+from stablegrasp.errors import UserError
+from stablegrasp.geometry.heightmap import HeightmapGrid, SurfaceBounds
+from stablegrasp.hardware.cell_config import CellConfig, pose_matrix
+from stablegrasp.hardware.errors import MotionRefused
+from stablegrasp.hardware.wrist_view import ViewingArm, view_joints, view_tcp, wrist_heightmap
+from stablegrasp.interfaces import DepthCamera
+from stablegrasp.perception.detect import Detection
+from stablegrasp.task.planner import GraspResult
+from stablegrasp.world import primitives
+from stablegrasp.world.primitives import PlanningArm, PrimitiveResult
+
+UNKNOWN_CLASS = "unknown"  # the class of a target given by its place
+
+
+class CellArm(PlanningArm, ViewingArm, Protocol):
+    """The arm a RealWorkcell drives: :class:`~stablegrasp.hardware.ur_arm.URArm` or a dry run's."""
+
+
+def refuse_class_target(target: str | None) -> None:
+    """A UserError for ``--target CLASS``: the real cell has no classifier (see the module docstring)."""
+    if target is not None:
+        raise UserError(f"--target {target}: the real cell cannot classify objects (perception compares a colour "
+                        "image with the same camera's image of the empty cell and the models' rendered colours, and "
+                        "the cell records neither); give the target's centre with --target-xy X Y")
+
+
+def target_centre(target_xy: Sequence[float] | None, cfg: CellConfig) -> tuple[float, float]:
+    """The heightmap's centre for ``real run``: ``--target-xy`` (default the origin), finite and inside the
+    workspace's x, y; checked before any device opens."""
+    centre = (float(target_xy[0]), float(target_xy[1])) if target_xy else (0.0, 0.0)
+    lo, hi = cfg.robot.workspace_min, cfg.robot.workspace_max
+    if not all(np.isfinite(centre)) or not (lo[0] <= centre[0] <= hi[0] and lo[1] <= centre[1] <= hi[1]):
+        raise UserError(f"--target-xy {list(centre)} must be finite and inside the workspace's x, y "
+                        f"({lo[0]}..{hi[0]}, {lo[1]}..{hi[1]} m); nothing was opened")
+    return centre
+
+
+def check_view(cfg: CellConfig, objects: ObjectSetConfig, flange_T_camera: np.ndarray,
+               centre: tuple[float, float]) -> None:
+    """A UserError, before any device opens, when the view above ``centre`` (world x, y metres) would
+    take the TCP outside the workspace box: the first motion of every action."""
+    tcp = view_tcp(flange_T_camera, pose_matrix(cfg.robot.tcp_pose), centre, cfg.surface_z_m,
+                   objects.camera.capture_height_m)[:3, 3]
+    if not cfg.robot.within_workspace(tcp):
+        raise UserError(f"--target-xy {list(centre)}: the camera's view {objects.camera.capture_height_m} m above it "
+                        f"puts the TCP at {np.round(tcp, 3).tolist()} m, outside the workspace box "
+                        f"{list(cfg.robot.workspace_min)}..{list(cfg.robot.workspace_max)}; nothing was opened")
+
+
+class RealWorkcell:
+    """A :class:`~stablegrasp.task.planner.Workcell` over a real cell's arm and wrist camera.
+
+    ``flange_T_camera``: the hand-eye result (4x4); ``target_xy``: the target's centre, world metres,
+    checked by :func:`target_centre` and :func:`check_view`.
+    """
+
+    def __init__(self, arm: CellArm, camera: DepthCamera, cfg: CellConfig, objects: ObjectSetConfig,
+                 flange_T_camera: np.ndarray, target_xy: tuple[float, float]) -> None:
+        self.arm, self.camera, self.cfg, self.objects = arm, camera, cfg, objects
+        self._flange_T_camera = np.asarray(flange_T_camera, dtype=float)
+        # Not seen by a camera: no pixels, no silhouette to compare.
+        self._target = Detection(0, UNKNOWN_CLASS, target_xy, 0, 0.0, 0.0)
+        self._placed = False
+
+    @property
+    def surface_z(self) -> float:
+        return self.cfg.surface_z_m
+
+    @property
+    def surface_bounds(self) -> SurfaceBounds | None:
+        return self.cfg.surface_bounds
+
+    def look(self) -> list[Detection]:
+        """The target at ``--target-xy`` until a held object has been placed."""
+        return [] if self._placed else [self._target]
+
+    def move_camera_above(self, xy: tuple[float, float]) -> str | None:
+        try:
+            joints = view_joints(self.arm, self._flange_T_camera, xy, self.cfg.surface_z_m,
+                                 self.objects.camera.capture_height_m)
+            self.arm.move_joints(joints[None])
+        except MotionRefused as exc:  # refused before anything was sent: the arm is where it was
+            return str(exc)
+        return None
+
+    def capture(self, xy: tuple[float, float]) -> np.ndarray:
+        camera = self.camera
+        depth = camera.capture()
+        return wrist_heightmap(depth, camera.intrinsics, camera.pose(), HeightmapGrid(self.objects.heightmap, xy),
+                               self.cfg.surface_z_m, self.cfg.surface_bounds, self.objects.camera.min_range_m)
+
+    def grasp(self, x: float, y: float, z: float, yaw: float) -> GraspResult:
+        result = primitives.grasp(self.arm, x, y, z, yaw, self.objects.primitive)
+        holding = result.object_detected and self.arm.state().object_detected
+        return GraspResult(result.executed, result.refused, result.object_detected, holding=holding)
+
+    def push(self, x: float, y: float, z: float, yaw: float) -> PrimitiveResult:
+        return primitives.push(self.arm, x, y, z, yaw, self.objects.primitive)
+
+    def place_held(self) -> None:
+        place = pose_matrix(self.cfg.robot.place_pose)
+        result = primitives.place(self.arm, float(place[0, 3]), float(place[1, 3]), float(place[2, 3]),
+                                  self.objects.primitive)
+        if result.refused:
+            raise MotionRefused(f"cannot place the held object at robot.place_pose: {result.refused}")
+        self._placed = True
