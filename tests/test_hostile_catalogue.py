@@ -271,6 +271,8 @@ CATALOGUE = [
                                                   "--target-xy", "nan", "inf"], "inside the workspace"),
     item("real-run-target-xy-100", lambda f: ["real", "run", "--dry-run", "--config", f.cell(), "--out", f("out"),
                                               "--target-xy", "100", "-100"], "inside the workspace"),
+    item("real-run-target-class", lambda f: ["real", "run", "--dry-run", "--config", f.cell(), "--out", f("out"),
+                                             "--target", "spring"], "the real cell cannot classify objects"),
     item("real-calibrate-method-bogus", lambda f: ["real", "calibrate", "--config", f.cell(), "--out", f("out"),
                                                    "--method", "bogus"], "unknown hand-eye method 'bogus'"),
     item("real-calibrate-pose-99", lambda f: ["real", "calibrate", "--config", f.cell([HOME, [99.0, 0, 0, 0, 0, 0]]),
