@@ -59,7 +59,10 @@ def start(address: str | None = None, *, num_cpus: int | None = None) -> None:
         check_address(address)
         ray.init(address=address, include_dashboard=False, log_to_driver=True, configure_logging=False)
     else:
-        ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=True, configure_logging=False)
+        # "local", not None: without an address ray.init joins RAY_ADDRESS or the newest `ray start`
+        # cluster on this machine, and a command without --ray-address promises a Ray of its own.
+        ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, log_to_driver=True,
+                 configure_logging=False)
 
 
 @contextmanager
