@@ -7,6 +7,7 @@ benchmark running beside the test suite).
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -72,3 +73,4 @@ def test_train_joins_a_ray_head_at_an_address(tmp_path):
         assert "127.0.0.1:26379" not in alone.stderr
     finally:
         _stop_head(temp_dir)
+        shutil.rmtree(temp_dir, ignore_errors=True)
