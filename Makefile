@@ -40,10 +40,10 @@ test: $(STAMP)
 clean:
 	rm -rf $(VENV) runs
 
-# The target-grasping table in the README: every set, ours and VPG, each trained until its greedy curve
-# (50 scenes every 500 actions) converges or 5000 actions, then 200 evaluation episodes (about 30
-# minutes a run on one core; the runs are Ray tasks, one per core, so give it the cores or the hours;
-# resumable: run it again after a kill). Then scripts/publish_benchmark.sh.
+# The target-grasping table in the README (0.5.2's): every set, ours and VPG, each trained until its
+# greedy curve (100 scenes every 500 actions) converges or 5000 actions, then 200 evaluation episodes
+# (about 15 minutes a run on one core; the runs are Ray tasks, one per core, so give it the cores or
+# the hours; resumable: run it again after a kill). Then scripts/publish_benchmark.sh.
 .PHONY: benchmark
 benchmark: $(STAMP)
-	$(BIN)/stablegrasp benchmark --out runs/benchmark --objects suspension teeth ycb blocks --variants ours vpg vpg-two-phase --steps 5000 --episodes 200 --eval-every 500 --until-converged --quiet
+	$(BIN)/stablegrasp benchmark --out runs/benchmark --objects suspension teeth ycb blocks --variants ours vpg --steps 5000 --episodes 200 --eval-every 500 --eval-episodes 100 --until-converged --quiet
