@@ -10,8 +10,9 @@ os.environ["STABLEGRASP_SCENE_CACHE"] = "off"
 import pytest
 
 # `make test` runs the suite on two pytest-xdist workers (--dist loadgroup). The tests that start Ray
-# share one worker, one after another: ray.init() without an address joins the newest cluster that
-# `ray start` made on this machine, so a local Ray started beside test_ray_head's head would join it.
+# share one worker, one after another: two Rays starting at the same moment on one machine can race
+# for ports (a raylet once failed with "port conflict" that way), and test_ray_head's `ray start`
+# head is best left alone while it runs.
 RAY_TEST_FILES = {"test_ray_head.py", "test_fanout.py", "test_scale.py"}
 
 

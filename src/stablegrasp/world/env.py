@@ -12,7 +12,8 @@ After the primitive the cell re-captures around the target's new position; the r
 (pluggable, :mod:`stablegrasp.learning.rewards`) sees both heightmaps and the ground truth. An object
 held by a grasp is removed from the scene; a held target ends the episode (``terminated``, success);
 a target that left the work cell, lies where the wrist camera cannot be brought above it, or whose
-centre lies outside the work surface (pushed out of a bin), ends it too (failure). ``cfg.action_budget`` actions truncate it.
+centre lies outside the work surface (pushed out of a bin), ends it too (failure).
+``cfg.action_budget`` actions truncate it.
 A refused primitive changes nothing but still costs an action.
 
 ``info`` holds the ground truth: target_id, held_id, target_held, drift_mm, rotation_deg,
