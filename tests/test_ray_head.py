@@ -33,10 +33,28 @@ def _processes_naming(text: str) -> list[int]:
     return pids
 
 
+def _with_descendants(pids: list[int]) -> list[int]:
+    """The processes and every process below them: the head's agents rename their command line
+    ("ray::DashboardAgent"), so only their parent, the raylet, still names the temporary folder."""
+    parents = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                parents[int(entry.name)] = int((entry / "stat").read_text().rpartition(")")[2].split()[1])
+            except (OSError, ValueError, IndexError):  # gone meanwhile
+                pass
+    found, frontier = set(pids), list(pids)
+    while frontier:
+        children = [pid for pid, parent in parents.items() if parent in frontier and pid not in found]
+        found.update(children)
+        frontier = children
+    return sorted(found)
+
+
 def _stop_head(temp_dir: str) -> None:
     """Stop the Ray processes of the head started with ``temp_dir``, and only those."""
     for sig in (signal.SIGTERM, signal.SIGKILL):
-        for pid in _processes_naming(temp_dir):
+        for pid in _with_descendants(_processes_naming(temp_dir)):
             try:
                 os.kill(pid, sig)
             except ProcessLookupError:
