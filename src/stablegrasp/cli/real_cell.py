@@ -249,14 +249,11 @@ def _run_report(dry_run: bool, centre: tuple[float, float], reports: list[Target
     from dataclasses import asdict
 
     (target,) = reports  # the one target of --target-xy: the workcell always reports it at first
-    steps = []
-    for s in target.steps:
-        step = asdict(s)
+    # The planner's report, less what perception would have said (the workcell's target is --target-xy).
+    outcome = {k: v for k, v in asdict(target).items() if k not in ("target_id", "class_name", "center_xy")}
+    for step in outcome["steps"]:
         step["held"] = step.pop("holding")
-        steps.append(step)
-    report = {"dry_run": dry_run, "target_xy": centre, "success": target.success, "ended": target.ended,
-              "actions": target.actions, "pushes": target.pushes, "grasps": target.grasps,
-              "placed_neighbours": target.placed_neighbours, "steps": steps}
+    report = {"dry_run": dry_run, "target_xy": centre, **outcome}
     if motions is not None:
         report["motions"] = motions
     return report
