@@ -150,6 +150,10 @@ BAD = {
     "no pose": (lambda f: _edit(f, lambda r: r["frames"][0].update(world_T_camera=None)), "has no camera pose"),
     "target out of reach": (lambda f: _edit(f, lambda r: r["frames"][0].update(target_xy=[1.5, 0.0])),
                             "outside the camera's view"),
+    "no surface height": (lambda f: _edit(f, lambda r: r["surface"].pop("z_m")), "surface: missing setting 'z_m'"),
+    "a seed as text": (lambda f: _edit(f, lambda r: r["frames"][0].update(scene_seed="3")), "scene_seed must be int"),
+    "a pose row short": (lambda f: _edit(f, lambda r: r["frames"][0].update(world_T_camera=[[1, 0, 0]] * 4)),
+                         "world_T_camera[0] must be a list of 4"),
 }
 
 

@@ -13,9 +13,6 @@ Units are SI (metres, radians, seconds) unless a field's comment says otherwise.
 from __future__ import annotations
 
 import dataclasses
-import math
-import types
-import typing
 from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
@@ -24,6 +21,7 @@ from typing import Any, Sequence
 import yaml
 
 from stablegrasp.errors import UserError
+from stablegrasp.validation import from_plain
 
 MAX_HEIGHTMAP_PIXELS = 512
 MAX_CAMERA_PIXELS = 8192  # per side of a depth image
@@ -315,7 +313,7 @@ def _merged(base: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
 
 def config_from_dict(raw: dict[str, Any], source: str = "config") -> ObjectSetConfig:
     """Build and validate an :class:`ObjectSetConfig` from plain data (a YAML file or a checkpoint)."""
-    cfg = _build(ObjectSetConfig, raw, source)
+    cfg = from_plain(ObjectSetConfig, raw, source)
     try:
         cfg.validate()
     except UserError as exc:
@@ -325,44 +323,6 @@ def config_from_dict(raw: dict[str, Any], source: str = "config") -> ObjectSetCo
 
 def config_to_dict(cfg: ObjectSetConfig) -> dict[str, Any]:
     return dataclasses.asdict(cfg)
-
-
-def _build(cls: type, raw: Any, where: str) -> Any:
-    if not isinstance(raw, dict):
-        raise UserError(f"{where}: expected a mapping")
-    hints = typing.get_type_hints(cls)
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(raw) - known)
-    if unknown:
-        raise UserError(f"{where}: unknown setting {unknown[0]!r}")
-    values = {}
-    for name, value in raw.items():
-        kind = hints[name]
-        key = f"{where}: {name}"
-        if isinstance(kind, type) and dataclasses.is_dataclass(kind):  # a section (hints are types)
-            values[name] = _build(kind, value, f"{where}: {name}")
-        else:
-            values[name] = _coerce(kind, value, key)
-    return cls(**values)
-
-
-def _coerce(kind: Any, value: Any, key: str) -> Any:
-    if isinstance(kind, types.UnionType):
-        kind = next(k for k in typing.get_args(kind) if k is not type(None))
-    if kind is float and isinstance(value, (int, float)) and not isinstance(value, bool):
-        if not math.isfinite(value):
-            raise UserError(f"{key} must be a finite number, not {value!r}")
-        return float(value)
-    if kind is int and isinstance(value, int) and not isinstance(value, bool):
-        return value
-    if kind is str and isinstance(value, str):
-        return value
-    if kind is bool and isinstance(value, bool):
-        return value
-    if typing.get_origin(kind) is tuple and isinstance(value, list):  # tuple[float, ...] from a YAML list
-        item = typing.get_args(kind)[0]
-        return tuple(_coerce(item, v, f"{key}[{i}]") for i, v in enumerate(value))
-    raise UserError(f"{key} must be {getattr(kind, '__name__', kind)}, not {value!r}")
 
 
 def _positive(obj: Any, *names: str) -> None:

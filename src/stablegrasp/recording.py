@@ -40,8 +40,6 @@ checks everything: a damaged or hand-edited recording is a :class:`UserError` of
 from __future__ import annotations
 
 import json
-import math
-from collections.abc import Set
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -54,6 +52,7 @@ from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import Intrinsics, SurfaceBounds
 from stablegrasp.primitive import Primitive
 from stablegrasp.storage import atomic_write, write_json
+from stablegrasp.validation import from_plain
 
 FORMAT = "stablegrasp-recording"
 VERSION = 1
@@ -176,7 +175,8 @@ class RecordingWriter:
         self.check_new(self.folder)
         self.header = header
         self._frames: list[dict[str, Any]] = []
-        _header(self._document(), "the recording to write")  # what is written can be read back
+        where = "the recording to write"
+        _header(from_plain(_IndexDoc, self._document(), where), where)  # what is written can be read back
 
     @staticmethod
     def check_new(folder: Path) -> None:
@@ -198,7 +198,7 @@ class RecordingWriter:
             "scene_seed": scene_seed,
             "decision": None if decision is None else {**asdict(decision), "pose": [float(v) for v in decision.pose]},
         }
-        frame = _frame(entry, f"frame {name}")
+        frame = _frame(from_plain(_FrameDoc, entry, f"frame {name}"), f"frame {name}")
         depth = np.asarray(depth_m, dtype=np.float32)
         _check_size(self.folder / depth_file, depth.shape, self.header.intrinsics, "depth image", 2)
         atomic_write(self.folder / depth_file, lambda f: np.save(f, depth, allow_pickle=False))
@@ -232,122 +232,103 @@ class RecordingWriter:
 
 # -- checking the index ------------------------------------------------------------------------------
 
-_TOP = {"format", "version", "object_set", "overrides", "source", "intrinsics", "depth_scale_m", "surface", "frames"}
-_FRAME = {"depth", "rgb", "world_T_camera", "target_xy", "scene_seed", "decision"}
-_DECISION = {"primitive", "rotation", "row", "col", "q", "entropy", "pose"}
+Row = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class _SurfaceDoc:
+    z_m: float
+    xy_m: tuple[float, float, float, float] | None = None  # x_min, x_max, y_min, y_max
+
+
+@dataclass(frozen=True)
+class _FrameDoc:
+    depth: str
+    rgb: str | None = None
+    world_T_camera: tuple[Row, Row, Row, Row] | None = None
+    target_xy: tuple[float, float] | None = None
+    scene_seed: int | None = None
+    decision: RecordedDecision | None = None
+
+
+@dataclass(frozen=True)
+class _IndexDoc:
+    format: str
+    version: int
+    object_set: str
+    overrides: tuple[str, ...]
+    source: dict[str, Any]
+    intrinsics: Intrinsics
+    depth_scale_m: float
+    surface: _SurfaceDoc
+    frames: tuple[_FrameDoc, ...]
 
 
 def _parse(raw: Any, where: str) -> tuple[Header, tuple[Frame, ...]]:
-    header = _header(raw, where)
-    if not isinstance(raw["frames"], list) or not raw["frames"]:
+    doc = from_plain(_IndexDoc, raw, where)
+    if not doc.frames:
         raise UserError(f"{where}: frames must be a list of at least one frame")
-    return header, tuple(_frame(f, f"{where}: frames[{i}]") for i, f in enumerate(raw["frames"]))
+    return _header(doc, where), tuple(_frame(f, f"{where}: frames[{i}]") for i, f in enumerate(doc.frames))
 
 
-def _header(raw: Any, where: str) -> Header:
-    """Everything of the index but its frames."""
-    doc = _mapping(raw, where, _TOP, _TOP)
-    if doc["format"] != FORMAT:
-        raise UserError(f"{where}: not a stablegrasp recording (format {doc['format']!r}, expected {FORMAT!r})")
-    if doc["version"] != VERSION:
-        raise UserError(f"{where}: recording version {doc['version']!r}; this version reads {VERSION}")
-    if doc["object_set"] not in OBJECT_SETS:
-        raise UserError(f"{where}: object_set must be one of {', '.join(OBJECT_SETS)}, not {doc['object_set']!r}")
-    overrides = doc["overrides"]
-    if not isinstance(overrides, list) or not all(isinstance(o, str) for o in overrides):
-        raise UserError(f"{where}: overrides must be a list of section.key=value strings")
-    if not isinstance(doc["source"], dict):
-        raise UserError(f"{where}: source must be a mapping")
-    intr = _mapping(doc["intrinsics"], f"{where}: intrinsics", {"width", "height", "fx", "fy", "cx", "cy"})
-    size = [_integer(intr[k], f"{where}: intrinsics.{k}", 1, MAX_CAMERA_PIXELS) for k in ("width", "height")]
-    focal = [_number(intr[k], f"{where}: intrinsics.{k}", positive=True) for k in ("fx", "fy")]
-    centre = [_number(intr[k], f"{where}: intrinsics.{k}") for k in ("cx", "cy")]
-    surface = _mapping(doc["surface"], f"{where}: surface", {"z_m", "xy_m"})
-    xy = surface["xy_m"]
-    if xy is not None:
-        xy = _numbers(xy, f"{where}: surface.xy_m", 4)
-        if xy[0] >= xy[1] or xy[2] >= xy[3]:
-            raise UserError(f"{where}: surface.xy_m must be [x_min, x_max, y_min, y_max] with min < max")
+def _header(doc: _IndexDoc, where: str) -> Header:
+    """Everything of the index but its frames, its values checked."""
+    if doc.format != FORMAT:
+        raise UserError(f"{where}: not a stablegrasp recording (format {doc.format!r}, expected {FORMAT!r})")
+    if doc.version != VERSION:
+        raise UserError(f"{where}: recording version {doc.version}; this version reads {VERSION}")
+    if doc.object_set not in OBJECT_SETS:
+        raise UserError(f"{where}: object_set must be one of {', '.join(OBJECT_SETS)}, not {doc.object_set!r}")
+    intr = doc.intrinsics
+    for name in ("width", "height"):
+        _in_range(getattr(intr, name), f"{where}: intrinsics: {name}", 1, MAX_CAMERA_PIXELS)
+    for name, value in (("intrinsics: fx", intr.fx), ("intrinsics: fy", intr.fy), ("depth_scale_m", doc.depth_scale_m)):
+        if value <= 0:
+            raise UserError(f"{where}: {name} must be > 0, not {value}")
+    xy = doc.surface.xy_m
+    if xy is not None and (xy[0] >= xy[1] or xy[2] >= xy[3]):
+        raise UserError(f"{where}: surface: xy_m must be [x_min, x_max, y_min, y_max] with min < max")
     return Header(
-        object_set=doc["object_set"],
-        intrinsics=Intrinsics(*size, *focal, *centre),
-        surface_z_m=_number(surface["z_m"], f"{where}: surface.z_m"),
+        object_set=doc.object_set,
+        intrinsics=intr,
+        surface_z_m=doc.surface.z_m,
         surface_bounds=None if xy is None else SurfaceBounds((xy[0], xy[1]), (xy[2], xy[3])),
-        source=doc["source"],
-        overrides=tuple(overrides),
-        depth_scale_m=_number(doc["depth_scale_m"], f"{where}: depth_scale_m", positive=True),
+        source=doc.source,
+        overrides=doc.overrides,
+        depth_scale_m=doc.depth_scale_m,
     )
 
 
-def _frame(raw: Any, where: str) -> Frame:
-    f = _mapping(raw, where, _FRAME, {"depth"})
-    pose = f.get("world_T_camera")
+def _frame(doc: _FrameDoc, where: str) -> Frame:
+    pose = None if doc.world_T_camera is None else np.array(doc.world_T_camera)
     if pose is not None:
-        if not isinstance(pose, list) or len(pose) != 4:
-            raise UserError(f"{where}.world_T_camera must be 4 rows of 4 numbers")
-        pose = np.array([_numbers(row, f"{where}.world_T_camera's rows", 4) for row in pose])
         rotation = pose[:3, :3]
         if (not np.allclose(pose[3], [0, 0, 0, 1]) or not np.allclose(rotation.T @ rotation, np.eye(3), atol=RIGID_TOLERANCE)
                 or np.linalg.det(rotation) < 0):
-            raise UserError(f"{where}.world_T_camera must be a rigid transform (a rotation, a translation, last row 0 0 0 1)")
-    target = f.get("target_xy")
-    seed = f.get("scene_seed")
-    decision = f.get("decision")
+            raise UserError(f"{where}: world_T_camera must be a rigid transform (a rotation, a translation, last row 0 0 0 1)")
+    if doc.scene_seed is not None:
+        _in_range(doc.scene_seed, f"{where}: scene_seed", 0, MAX_SEED)
+    if doc.decision is not None:
+        _decision(doc.decision, f"{where}: decision")
     return Frame(
-        depth=_file_name(f["depth"], f"{where}.depth", (".npy", ".png")),
-        rgb=None if f.get("rgb") is None else _file_name(f["rgb"], f"{where}.rgb", (".png",)),
-        world_T_camera=pose,
-        target_xy=None if target is None else _pair(_numbers(target, f"{where}.target_xy", 2)),
-        scene_seed=None if seed is None else _integer(seed, f"{where}.scene_seed", 0, MAX_SEED),
-        decision=None if decision is None else _decision(decision, f"{where}.decision"),
+        depth=_file_name(doc.depth, f"{where}: depth", (".npy", ".png")),
+        rgb=None if doc.rgb is None else _file_name(doc.rgb, f"{where}: rgb", (".png",)),
+        world_T_camera=pose, target_xy=doc.target_xy, scene_seed=doc.scene_seed, decision=doc.decision,
     )
 
 
-def _decision(raw: Any, where: str) -> RecordedDecision:
-    d = _mapping(raw, where, _DECISION, _DECISION)
-    if d["primitive"] not in PRIMITIVES:
-        raise UserError(f"{where}.primitive must be grasp or push, not {d['primitive']!r}")
-    rotation, row, col = (_integer(d[k], f"{where}.{k}", 0, MAX_CAMERA_PIXELS) for k in ("rotation", "row", "col"))
-    entropy = _number(d["entropy"], f"{where}.entropy")
-    if entropy < 0:
-        raise UserError(f"{where}.entropy must be >= 0 nats, not {entropy}")
-    x, y, z, yaw = _numbers(d["pose"], f"{where}.pose", 4)
-    return RecordedDecision(d["primitive"], rotation, row, col, _number(d["q"], f"{where}.q"), entropy, (x, y, z, yaw))
+def _decision(d: RecordedDecision, where: str) -> None:
+    if d.primitive not in PRIMITIVES:
+        raise UserError(f"{where}: primitive must be grasp or push, not {d.primitive!r}")
+    for name in ("rotation", "row", "col"):
+        _in_range(getattr(d, name), f"{where}: {name}", 0, MAX_CAMERA_PIXELS)
+    if d.entropy < 0:
+        raise UserError(f"{where}: entropy must be >= 0 nats, not {d.entropy}")
 
 
-def _mapping(raw: Any, where: str, keys: Set[str], required: Set[str] = frozenset()) -> dict[str, Any]:
-    if not isinstance(raw, dict):
-        raise UserError(f"{where} must be a mapping, not {type(raw).__name__}")
-    unknown, missing = set(raw) - keys, required - set(raw)
-    if unknown:
-        raise UserError(f"{where}: unknown key {sorted(unknown)[0]!r} (known: {', '.join(sorted(keys))})")
-    if missing:
-        raise UserError(f"{where}: missing key {sorted(missing)[0]!r}")
-    return raw
-
-
-def _number(value: Any, where: str, *, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise UserError(f"{where} must be a finite number, not {value!r:.40}")
-    if positive and value <= 0:
-        raise UserError(f"{where} must be > 0, not {value}")
-    return float(value)
-
-
-def _numbers(value: Any, where: str, count: int) -> list[float]:
-    if not isinstance(value, list) or len(value) != count:
-        raise UserError(f"{where} must be a list of {count} numbers")
-    return [_number(v, where) for v in value]
-
-
-def _pair(values: list[float]) -> tuple[float, float]:
-    return values[0], values[1]
-
-
-def _integer(value: Any, where: str, low: int, high: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-        raise UserError(f"{where} must be a whole number in {low}..{high}, not {value!r:.40}")
-    return value
+def _in_range(value: int, where: str, low: int, high: int) -> None:
+    if not low <= value <= high:
+        raise UserError(f"{where} must be a whole number in {low}..{high}, not {value}")
 
 
 def _file_name(value: Any, where: str, suffixes: tuple[str, ...]) -> str:

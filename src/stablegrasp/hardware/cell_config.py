@@ -19,8 +19,9 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from stablegrasp.config import OBJECT_SETS, _build, read_settings_file
+from stablegrasp.config import OBJECT_SETS, read_settings_file
 from stablegrasp.errors import UserError
+from stablegrasp.validation import from_plain
 from stablegrasp.geometry.heightmap import SurfaceBounds
 
 _UR_JOINT_RANGE = 2 * math.tau  # UR5/UR5e joints turn at most +-2 turns
@@ -243,7 +244,7 @@ def load_cell_config(path: str | Path) -> CellConfig:
     raw = read_settings_file(path)
     if "folder" in raw:
         raise UserError(f"{path}: unknown setting 'folder'")
-    cfg = _build(CellConfig, raw, str(path))
+    cfg = from_plain(CellConfig, raw, str(path))
     cfg = CellConfig(**{f.name: getattr(cfg, f.name) for f in fields(cfg) if f.name != "folder"},
                      folder=str(path.parent))
     try:
