@@ -12,7 +12,8 @@ it never reads ground truth. Per target, within the set's action budget:
 3. execute the primitive at the pose :func:`~stablegrasp.geometry.action.action_pose` gives;
 4. look again: after a grasp that holds something, the held object is placed in the drop zone and
    the target counts as grasped when the grasp was on the target's region of the heightmap and the
-   target is gone from the work surface; otherwise the target's new centre comes from the side
+   target is gone from the work surface: the side camera no longer sees it, and the wrist camera,
+   looking again, no longer sees its core where it stood; otherwise the target's new centre comes from the side
    camera (tracked ids). A target the side camera no longer sees is looked for at its last place,
    and the attempt ends when the heightmap shows nothing there either.
    The heightmap box follows the target only when it moved more than ``RECENTRE_M``: perception's
@@ -39,7 +40,7 @@ from stablegrasp.perception.detect import Detection
 from stablegrasp.perception.tracking import Tracker
 from stablegrasp.policy.agent import Action, Agent
 from stablegrasp.policy.repeat import RepeatGuard
-from stablegrasp.policy.selection import Decision, occupied_cells
+from stablegrasp.policy.selection import OCCUPIED_M, Decision, occupied_cells
 from stablegrasp.primitive import Primitive
 from stablegrasp.world.primitives import PrimitiveResult
 
@@ -47,6 +48,10 @@ MAX_RELOOKS = 2
 RECENTRE_M = 0.01
 ON_TARGET_GAP_PX = 2
 CENTRE_WINDOW_M = 0.02  # half-side of the window around the target centre that must show it
+CORE_M = 0.005  # half-side of the target's core, where a grasp of the target leaves no cell as it was
+SAME_HEIGHT_M = OCCUPIED_M  # a core cell within this of its height before is still the target's: a removed
+# object's occupied cells fall by more
+STILL_THERE_FRACTION = 0.5
 
 
 @dataclass(frozen=True)
@@ -199,7 +204,7 @@ class TaskPlanner:
                 self.cell.place_held()
             seen = self._find(target.id)
             if record.holding:
-                if seen is None and self._on_target(heightmap, *record.pixel):
+                if seen is None and self._on_target(heightmap, *record.pixel) and self._left_its_place(xy, heightmap):
                     report.success = True
                     report.ended = "grasped and placed in the drop zone"
                     self.log(f"  held the target: placed it in the drop zone after {report.actions} actions")
@@ -217,10 +222,26 @@ class TaskPlanner:
         self.log(f"target #{target.id}: {'SUCCESS' if report.success else 'failed'} ({report.ended})")
         return report
 
-    def _centre(self, heightmap: np.ndarray) -> np.ndarray:
-        """The cells within CENTRE_WINDOW_M of the heightmap's centre, where the target should be."""
-        n, half = heightmap.shape[0], max(1, int(CENTRE_WINDOW_M / self.cfg.heightmap.resolution_m))
+    def _centre(self, heightmap: np.ndarray, half_side_m: float = CENTRE_WINDOW_M) -> np.ndarray:
+        """The cells within ``half_side_m`` of the heightmap's centre, where the target should be."""
+        n, half = heightmap.shape[0], max(1, int(half_side_m / self.cfg.heightmap.resolution_m))
         return heightmap[n // 2 - half:n // 2 + half + 1, n // 2 - half:n // 2 + half + 1]
+
+    def _left_its_place(self, xy: tuple[float, float], before: np.ndarray) -> bool:
+        """Whether the wrist camera, looking again at ``xy``, no longer sees the target's core there:
+        of the cells within CORE_M of the centre that were occupied before the grasp, at most
+        STILL_THERE_FRACTION still stand within SAME_HEIGHT_M of their height. The side camera's "gone"
+        alone is not enough: it misses objects (a tooth under others), and a neighbour held while the
+        target stays put must not count. A lower object uncovered under the target reads as gone."""
+        if self.cell.move_camera_above(xy) is not None:
+            return True  # nowhere to look from: the side camera's word stands
+        core_before = self._centre(before, CORE_M)
+        occupied = occupied_cells(core_before)
+        if not occupied.any():
+            return True
+        core_after = np.nan_to_num(self._centre(self.cell.capture(xy), CORE_M), nan=0.0)
+        same = np.abs(core_after - np.nan_to_num(core_before, nan=0.0)) < SAME_HEIGHT_M
+        return float(same[occupied].mean()) <= STILL_THERE_FRACTION
 
     def _shows_target(self, heightmap: np.ndarray) -> bool:
         return bool(occupied_cells(self._centre(heightmap)).any())
