@@ -155,8 +155,10 @@ class LearningConfig:
     epsilon_decay_steps: int = 2000
     replay_capacity: int = 5000
     # Replay: replay_ratio gradient updates per action, each on replay_batch samples drawn by surprise,
-    # trained together at their executed rotations (1 and 1: VPG's one replayed sample per action).
-    replay_ratio: int = 1
+    # trained together at their executed rotations (1 and 1: VPG's one replayed sample per action). 4,
+    # chosen by the benchmark on every set (README, "0.6.0"): at 1 VPG never learnt on teeth and both
+    # methods were under-trained for what they saw; the same value for every method.
+    replay_ratio: int = 4
     replay_batch: int = 1
     # --workers N: each rollout actor runs this many actions with one copy of the policy, then takes
     # the learner's latest weights (its actions are at most this many of its own actions stale).
