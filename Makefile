@@ -20,10 +20,10 @@ system-deps:
 $(STAMP): pyproject.toml constraints.txt
 	$(MAKE) system-deps
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	# torch is pinned first so that nothing can pull a CUDA build.
-	$(BIN)/pip install -q -c constraints.txt torch==2.13.0
-	$(BIN)/pip install -q -c constraints.txt -e '.[test]'
+	# torch is pinned first so that nothing can pull a CUDA build. --no-compile: byte-compiling every
+	# module of torch and ray up front took half the install; Python compiles what it imports, once.
+	$(BIN)/pip install -q --no-compile -c constraints.txt torch==2.13.0
+	$(BIN)/pip install -q --no-compile -c constraints.txt -e '.[test]'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -40,7 +40,7 @@ test: $(STAMP)
 clean:
 	rm -rf $(VENV) runs
 
-# The target-grasping table in the README (0.5.2's): every set, ours and VPG, each trained until its
+# The target-grasping table in the README (0.6.0's): every set, ours and VPG, each trained until its
 # greedy curve (100 scenes every 500 actions) converges or 5000 actions, then 200 evaluation episodes
 # (about 15 minutes a run on one core; the runs are Ray tasks, one per core, so give it the cores or
 # the hours; resumable: run it again after a kill). Then scripts/publish_benchmark.sh.
