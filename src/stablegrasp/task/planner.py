@@ -13,8 +13,8 @@ it never reads ground truth. Per target, within the set's action budget:
 4. look again: after a grasp that holds something, the held object is placed in the drop zone and
    the target counts as grasped when the grasp was on the target's region of the heightmap and the
    target is gone from the work surface: the side camera no longer sees it, and the wrist camera,
-   looking again, no longer sees its core where it stood; otherwise the target's new centre comes from the side
-   camera (tracked ids). A target the side camera no longer sees is looked for at its last place,
+   looking again, no longer sees its core where it stood; otherwise the target's new centre comes
+   from the side camera (tracked ids). A target the side camera no longer sees is looked for at its last place,
    and the attempt ends when the heightmap shows nothing there either.
    The heightmap box follows the target only when it moved more than ``RECENTRE_M``: perception's
    centre wobbles by a millimetre or two, and a box that stays put lets "nothing changed" be read
