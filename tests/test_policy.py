@@ -137,11 +137,16 @@ def test_exploration_with_the_prior_grasps_on_objects():
     hm = np.full((n, n), 0.001, np.float32)  # under OCCUPIED_M: table
     hm[30:35, 40:44] = 0.02
     for _ in range(6):
-        a = agent.act(hm, epsilon=1.0, grasp_only=True)
+        a = agent.act(hm, epsilon=1.0, primitive=Primitive.GRASP)
         assert a.explored and a.decision.primitive == Primitive.GRASP and hm[a.decision.row, a.decision.col] == 0.02
     vpg = Agent(cfg, Method("vpg"), seed=3)
     primitives = {vpg.act(hm, epsilon=1.0).decision.primitive for _ in range(12)}
     assert primitives == {Primitive.GRASP, Primitive.PUSH}
+    # A primitive the caller decided overrides the gate (below the threshold here: it would grasp)
+    # and VPG's draw, greedy or exploring.
+    assert agent.act(hm).decision.primitive == Primitive.GRASP
+    for policy in (agent, vpg):
+        assert {policy.act(hm, epsilon=e, primitive=Primitive.PUSH).decision.primitive for e in (0.0, 1.0, 1.0)} == {Primitive.PUSH}
 
 
 def test_weights_round_trip_and_bad_files(tmp_path):
@@ -224,16 +229,29 @@ def test_repeat_guard_skips_what_changed_nothing_until_the_state_changes():
     hm = np.zeros((8, 8), np.float32)
     a, b = Decision(Primitive.PUSH, 0, 1, 1, 0.0), Decision(Primitive.PUSH, 3, 5, 5, 0.0)
     assert guard.skip(None, hm) == []
-    guard.tried(None, hm, a, refused=False)
+    guard.tried(None, hm, a, refused=False, missed=False)
     assert guard.skip(None, hm + 0.001) == [a]  # below the change detector: the same state
-    guard.tried(None, hm, b, refused=True)
+    guard.tried(None, hm, b, refused=True, missed=False)
     moved = hm.copy()
     moved[:5, :5] = 0.05  # 25 cells rose 5 cm: a new state
     assert guard.skip(None, hm) == [a, b]
-    guard.tried(None, hm, a, refused=False)
+    guard.tried(None, hm, a, refused=False, missed=False)
     assert guard.skip(None, moved) == []
-    guard.tried((0.0, 0.0), moved, b, refused=True)
+    guard.tried((0.0, 0.0), moved, b, refused=True, missed=False)
     assert guard.skip((0.1, 0.0), moved) == []  # another box is another state
+
+
+def test_repeat_guard_pushes_after_a_grasp_that_closed_on_nothing():
+    from stablegrasp.policy.repeat import RepeatGuard
+
+    guard = RepeatGuard(load_config("suspension").reward)
+    hm = np.zeros((8, 8), np.float32)
+    grasp = Decision(Primitive.GRASP, 0, 4, 4, 0.5)
+    assert guard.primitive() is None
+    guard.tried(None, hm, grasp, refused=False, missed=True)
+    assert guard.primitive() == Primitive.PUSH
+    guard.tried(None, hm, Decision(Primitive.PUSH, 0, 4, 4, 0.1), refused=False, missed=False)
+    assert guard.primitive() is None  # one push, then the policy chooses again
 
 
 def test_excluded_actions_and_their_neighbours_are_not_chosen():

@@ -64,7 +64,8 @@ def test_default_target_is_nearest_the_centre_and_a_grasp_that_removes_it_succee
     cell = ScriptedCell(SCENE, script=[None, 1])
     (report,) = planner(cell).run()
     assert report.class_name == "spring" and report.success
-    assert report.actions == 2 and report.grasps == 2 and cell.placed == [1]
+    # the first grasp closed on nothing, so a push came before the second
+    assert report.actions == 3 and report.grasps == 2 and report.pushes == 1 and cell.placed == [1]
 
 
 def test_named_class_and_a_held_neighbour_is_placed_aside():
@@ -106,9 +107,23 @@ def test_an_action_that_was_refused_or_changed_nothing_is_not_repeated():
 
     cell.grasp = grasp
     (report,) = planner(cell).run()
-    chosen = [(s.rotation, *s.pixel) for s in report.steps]
+    chosen = [(s.primitive, s.rotation, *s.pixel) for s in report.steps]
     assert report.steps[0].refused == "out of reach"
     assert len(set(chosen)) == len(chosen) == CFG.action_budget
+
+
+def test_a_grasp_that_closed_on_nothing_is_followed_by_a_push():
+    cell = ScriptedCell(SCENE, script=[])  # the gate always grasps; no grasp holds anything
+    closed = []
+
+    def grasp(x, y, z, yaw):  # the fingers meet nothing, then something that slips out, and so on
+        closed.append(len(closed) % 2 == 1)
+        return GraspResult(True, object_detected=closed[-1])
+
+    cell.grasp = grasp
+    (report,) = planner(cell).run()
+    assert [(s.primitive, s.missed) for s in report.steps] == [
+        ("grasp", True), ("push", False), ("grasp", False), ("grasp", True)]
 
 
 def test_an_action_that_changed_the_state_may_be_chosen_again():

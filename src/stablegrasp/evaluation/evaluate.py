@@ -98,7 +98,8 @@ class StepObserver(Protocol):
 def run_episode(env: GraspEnv, agent: Agent, *, seed: int, scene: Scene | None = None,
                 observer: StepObserver | None = None) -> EpisodeRecord:
     """One greedy episode: act until the target is held, lost, or the budget is spent; an action that
-    was refused or changed nothing is not repeated in the same state (:mod:`stablegrasp.policy.repeat`)."""
+    was refused or changed nothing is not repeated in the same state, and a grasp that closed on
+    nothing is followed by a push (:mod:`stablegrasp.policy.repeat`)."""
     obs, _ = env.reset(seed=seed, options={"phase": "clutter", "scene": scene})
     record = EpisodeRecord(seed=seed)
     guard = RepeatGuard(agent.cfg.reward)
@@ -106,13 +107,14 @@ def run_episode(env: GraspEnv, agent: Agent, *, seed: int, scene: Scene | None =
     while not done:
         heightmap = obs["heightmap"]
         feasible = env.action_mask()
-        action = agent.act(heightmap, excluded=guard.skip(None, heightmap), feasible=feasible)
+        action = agent.act(heightmap, primitive=guard.primitive(), excluded=guard.skip(None, heightmap), feasible=feasible)
         if observer:
             observer.before(env, heightmap, feasible, action)
         obs, _, terminated, truncated, info = env.step(action.as_env_action())
         if observer:
             observer.after(info)
-        guard.tried(None, heightmap, action.decision, refused=not info["executed"])
+        guard.tried(None, heightmap, action.decision, refused=not info["executed"],
+                    missed=info["grasp_outcome"] == "closed_on_nothing")
         done = terminated or truncated
         record.actions += 1
         if action.decision.primitive == Primitive.GRASP:

@@ -28,7 +28,7 @@ from stablegrasp.geometry.heightmap import heightmap_changed
 from stablegrasp.learning.rewards import make_reward
 from stablegrasp.method import Method
 from stablegrasp.policy.agent import Action, Agent
-from stablegrasp.primitive import RewardFn
+from stablegrasp.primitive import Primitive, RewardFn
 from stablegrasp.world.env import GraspEnv, named_depth_noise
 
 TRAIN_SEED_BASE = 1_000_000
@@ -136,4 +136,5 @@ class Rollout:
                           self._phase, self._episode, self.index, seconds)
 
     def _act(self, heightmap: np.ndarray, epsilon: float) -> Action:
-        return self.agent.act(heightmap, epsilon=epsilon, grasp_only=self._phase == 1, feasible=self.env.action_mask())
+        return self.agent.act(heightmap, epsilon=epsilon, primitive=Primitive.GRASP if self._phase == 1 else None,
+                              feasible=self.env.action_mask())

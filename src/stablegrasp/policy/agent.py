@@ -109,30 +109,34 @@ class Agent:
         return push_q, grasp_q
 
     def act(
-        self, heightmap: np.ndarray, *, epsilon: float = 0.0, grasp_only: bool = False,
+        self, heightmap: np.ndarray, *, epsilon: float = 0.0, primitive: Primitive | None = None,
         excluded: Sequence[Decision] = (), feasible: np.ndarray | None = None,
     ) -> Action:
-        """Choose an action for a heightmap (N, N) metres; ε = 0 is the greedy policy. ``excluded``:
+        """Choose an action for a heightmap (N, N) metres; ε = 0 is the greedy policy. ``primitive``:
+        one the caller has decided (grasps only in phase 1 of training, a push after a grasp that closed
+        on nothing, :mod:`stablegrasp.policy.repeat`), None for the policy's own choice; ``excluded``:
         actions the greedy choice must not repeat; ``feasible``: the (2, R, N, N) mask of actions the
         cell's fixtures allow (see :mod:`stablegrasp.policy.selection`)."""
         entropy = heightmap_entropy(heightmap, self.cfg.entropy)
-        # With the gate the primitive is known before any Q map, greedy or exploring: only its network runs.
-        gated = gated_primitive(entropy, self.rule, heightmap, feasible) if self.rule.entropy_gate and not grasp_only else None
-        push_q, grasp_q = self.q_maps(heightmap, push=not grasp_only and gated != Primitive.GRASP,
-                                      grasp=gated != Primitive.PUSH)
-        primitive = gated if gated is not None else choose_primitive(push_q, grasp_q, heightmap, entropy, self.rule, feasible)
-        greedy = best_pixel(primitive, push_q, grasp_q, heightmap, self.rule, excluded, feasible)
+        # With the gate (or the caller) the primitive is known before any Q map, greedy or exploring:
+        # only its network runs.
+        decided = primitive
+        if decided is None and self.rule.entropy_gate:
+            decided = gated_primitive(entropy, self.rule, heightmap, feasible)
+        push_q, grasp_q = self.q_maps(heightmap, push=decided != Primitive.GRASP, grasp=decided != Primitive.PUSH)
+        chosen = decided if decided is not None else choose_primitive(push_q, grasp_q, heightmap, entropy, self.rule, feasible)
+        greedy = best_pixel(chosen, push_q, grasp_q, heightmap, self.rule, excluded, feasible)
         if epsilon <= 0 or self.rng.random() >= epsilon:
             return Action(greedy, greedy, entropy, explored=False)
-        if push_q is not None and not self.rule.entropy_gate:  # VPG's exploration: a random primitive
-            primitive = Primitive(int(self.rng.integers(2)))
+        # VPG's exploration draws the primitive at random where nothing decided it (both Q maps were computed).
+        explored = chosen if decided is not None else Primitive(int(self.rng.integers(2)))
         if self.method.name == "vpg":
-            decision = best_pixel(primitive, push_q, grasp_q, heightmap, self.rule, excluded, feasible)
+            decision = best_pixel(explored, push_q, grasp_q, heightmap, self.rule, excluded, feasible)
             return Action(decision, greedy, entropy, explored=True)
-        k, row, col = self._random_action(primitive, heightmap, feasible)
-        q_maps = push_q if primitive == Primitive.PUSH else grasp_q
+        k, row, col = self._random_action(explored, heightmap, feasible)
+        q_maps = push_q if explored == Primitive.PUSH else grasp_q
         assert q_maps is not None  # the primitive explored is one whose Q maps were computed
-        return Action(Decision(primitive, k, row, col, float(q_maps[k, row, col])), greedy, entropy, explored=True)
+        return Action(Decision(explored, k, row, col, float(q_maps[k, row, col])), greedy, entropy, explored=True)
 
     def _random_action(self, primitive: Primitive, heightmap: np.ndarray, feasible: np.ndarray | None) -> tuple[int, int, int]:
         """A uniformly random (k, row, col) of the primitive: feasible, and occupied for a grasp with the prior."""

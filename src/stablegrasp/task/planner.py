@@ -101,6 +101,7 @@ class StepRecord:
     executed: bool
     refused: str | None
     holding: bool = False
+    missed: bool = False  # a grasp whose fingers closed on nothing
 
 
 @dataclass
@@ -198,8 +199,8 @@ class TaskPlanner:
                 continue
             relooks = 0
             grid = HeightmapGrid(self.cfg.heightmap, xy)
-            record, decision = self._act(heightmap, grid, report, excluded)
-            guard.tried(xy, heightmap, decision, refused=record.refused is not None)
+            record, decision = self._act(heightmap, grid, report, excluded, guard.primitive())
+            guard.tried(xy, heightmap, decision, refused=record.refused is not None, missed=record.missed)
             if record.holding:
                 self.cell.place_held()
             seen = self._find(target.id)
@@ -262,23 +263,26 @@ class TaskPlanner:
         return None
 
     def _act(self, heightmap: np.ndarray, grid: HeightmapGrid, report: TargetReport,
-             excluded: Sequence[Decision]) -> tuple[StepRecord, Decision]:
+             excluded: Sequence[Decision], primitive: Primitive | None) -> tuple[StepRecord, Decision]:
         feasible = action_mask(heightmap, grid, self.cell.surface_bounds, self.agent.rotations,
                                self.cfg.primitive.push_length_m)
-        action = self.agent.act(heightmap, excluded=excluded, feasible=feasible)
+        action = self.agent.act(heightmap, primitive=primitive, excluded=excluded, feasible=feasible)
         d = action.decision
         pose = action_pose(d.primitive, d.rotation, d.row, d.col, heightmap, grid, self.agent.rotations,
                            self.cell.surface_z, self.cfg.primitive)
         name = Primitive(d.primitive).name.lower()
-        self.log(f"  step {self.steps}: entropy {action.entropy:.3f} vs threshold {self.agent.rule.threshold:.3f} -> "
+        why = ("the last grasp closed on nothing" if primitive is not None
+               else f"entropy {action.entropy:.3f} vs threshold {self.agent.rule.threshold:.3f}")
+        self.log(f"  step {self.steps}: {why} -> "
                  f"{name} at ({pose[0]:+.3f}, {pose[1]:+.3f}, {pose[2]:.3f}) m, yaw {np.degrees(pose[3]):.0f} deg")
         if self.on_decision:
             self.on_decision(self.steps, heightmap, grid, action, pose)
-        holding = False
+        holding = missed = False
         result: PrimitiveResult
         if d.primitive == Primitive.GRASP:
             result = self.cell.grasp(*pose)
             holding = result.holding
+            missed = result.executed and not result.object_detected
             report.grasps += 1
         else:
             result = self.cell.push(*pose)
@@ -287,7 +291,7 @@ class TaskPlanner:
         if refused:
             self.log(f"  refused: {refused}")
         record = StepRecord(self.steps, name, d.rotation, (d.row, d.col), pose, action.entropy,
-                            self.agent.rule.threshold, d.q_value, executed, refused, holding)
+                            self.agent.rule.threshold, d.q_value, executed, refused, holding, missed)
         report.steps.append(record)
         report.actions += 1
         self.steps += 1
