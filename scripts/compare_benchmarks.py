@@ -7,7 +7,9 @@ Reads each benchmark's ``results.json`` (as ``stablegrasp benchmark`` and ``scri
 write it) and prints a markdown table of the runs both hold: training actions to convergence, target
 and grasp success of the 200-episode evaluation with their 95% intervals, and seconds per training
 action. A pair whose intervals do not overlap is marked; overlapping intervals are no evidence of a
-difference either way.
+difference either way. A folder without ``results.json`` is read as ``stablegrasp evaluate --json``
+files (the same weights evaluated again, e.g. ``benchmarks/v0.6.1-reevaluation/``): each is a run
+named by its set and method, ``(Xu)`` added for Xu's cases, with no training columns.
 """
 
 from __future__ import annotations
@@ -22,9 +24,23 @@ from stablegrasp.storage import write_json
 
 def runs(folder: Path) -> dict[tuple[str, str], dict[str, Any]]:
     """(set, variant) -> the run's summary, for every evaluated run of the benchmark in ``folder``."""
+    if not (folder / "results.json").is_file():
+        return evaluations(folder)
     doc = json.loads((folder / "results.json").read_text())
     return {(name, variant): run for name, bench in doc["sets"].items()
             for variant, run in bench["variants"].items() if run.get("evaluation")}
+
+
+def evaluations(folder: Path) -> dict[tuple[str, str], dict[str, Any]]:
+    """The same for a folder of evaluation JSON files, as runs without training figures."""
+    found = {}
+    for path in sorted(folder.glob("*.json")):
+        doc = json.loads(path.read_text())
+        if "object_set" in doc and "target_success_rate" in doc:
+            variant = doc["method"] + (" (Xu)" if "per_case" in doc else "")
+            found[(doc["object_set"], variant)] = {"evaluation": doc, "training_actions": None,
+                                                   "training_seconds_per_step": None}
+    return found
 
 
 def _rate(run: dict[str, Any], key: str) -> dict[str, Any]:
@@ -54,18 +70,22 @@ def _cell(rate: dict[str, Any], apart: bool) -> str:
     return f"**{text}**" if apart else text
 
 
+def _pair(a: float | None, b: float | None, spec: str) -> str:
+    return " / ".join("-" if v is None else format(v, spec) for v in (a, b))
+
+
 def table(rows: list[dict[str, Any]], labels: tuple[str, str]) -> str:
     a, b = labels
     lines = [f"| set | variant | actions ({a} / {b}) | target success, {a} | {b} | grasp success, {a} | {b} "
              f"| s per action ({a} / {b}) |", "| --- " * 8 + "|"]
     for r in rows:
         lines.append(
-            f"| {r['set']} | {r['variant']} | {r['a']['training_actions']} / {r['b']['training_actions']} "
+            f"| {r['set']} | {r['variant']} | {_pair(r['a']['training_actions'], r['b']['training_actions'], 'd')} "
             f"| {_cell(r['a']['target_success'], r['target_success_apart'])} "
             f"| {_cell(r['b']['target_success'], r['target_success_apart'])} "
             f"| {_cell(r['a']['grasp_success'], r['grasp_success_apart'])} "
             f"| {_cell(r['b']['grasp_success'], r['grasp_success_apart'])} "
-            f"| {r['a']['seconds_per_action']:.2f} / {r['b']['seconds_per_action']:.2f} |")
+            f"| {_pair(r['a']['seconds_per_action'], r['b']['seconds_per_action'], '.2f')} |")
     return "\n".join(lines) + "\n\nBold: the two intervals do not overlap."
 
 

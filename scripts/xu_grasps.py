@@ -1,0 +1,156 @@
+"""Where greedy grasps land on Xu et al.'s cases, and whether the open fingers can get down there
+(docs/diagnosis.md, 0.6.1).
+
+    MUJOCO_GL=egl .venv/bin/python scripts/xu_grasps.py --policy WEIGHTS [--cases 1 3 7] [--trials 10]
+        [--json FILE] [--png FILE]
+
+Runs ``stablegrasp evaluate --xu-cases``' episodes (the same perturbed trials, the same greedy loop)
+for the cases given by their index in Xu's order and classifies every grasp by the heightmap it was
+chosen on: ``fingers_on_tops`` when the heightmap under either open finger pad (FINGER_PAD_M from
+the grasp point along the closing axis, the highest cell within one pixel) stands above the height
+the grasp closes at, so the fingers land on the neighbours' tops before they get there; else
+``fingers_clear``. For each class it counts the grasp outcomes. ``--finger-mask`` leaves the
+``fingers_on_tops`` grasps out of the action space (where any grasp is left), the alternative to the
+push after a miss that was tried and not kept. ``--png`` draws the first decision of the first trial
+of each case: the heightmap, and the grasp Q maps (their maximum over rotations) with the chosen pixel.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import Counter
+from pathlib import Path
+
+FINGER_PAD_M = 0.046  # the open 2F-85's pad centres from the TCP axis: 42.5 mm inner faces plus half a pad
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policy", required=True, type=Path, help="a blocks weights file")
+    parser.add_argument("--cases", type=int, nargs="+", default=[1, 3, 7], help="indices in Xu's order (0-9)")
+    parser.add_argument("--trials", type=int, default=10)
+    parser.add_argument("--json", type=Path)
+    parser.add_argument("--png", type=Path)
+    parser.add_argument("--finger-mask", action="store_true", help="no grasp whose finger pads land on tops")
+    args = parser.parse_args()
+
+    import numpy as np
+    import torch
+
+    import cv2
+
+    from stablegrasp.config import load_config
+    from stablegrasp.evaluation.evaluate import CASE_TRIAL_SEEDS, case_jobs, load_agent, make_eval_env, run_episode, xu_case_files
+    from stablegrasp.geometry.heightmap import yaw_of_rotation
+    from stablegrasp.primitive import Primitive
+
+    def pads_clear(heightmap, grid, rotations: int, depth_m: float) -> np.ndarray:
+        """(R, N, N): whether both open finger pads of the grasp at (k, row, col) land no higher than
+        where it closes (the highest cell within one pixel of each pad; off the map counts as clear)."""
+        n = heightmap.shape[0]
+        height = np.nan_to_num(heightmap, nan=0.0).astype(np.float32)
+        top = cv2.dilate(height, np.ones((3, 3), np.uint8))
+        rows, cols = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        x, y = (np.asarray(v, float) for v in grid.pixel_to_world(rows, cols))
+        yaws = np.asarray(yaw_of_rotation(np.arange(rotations), rotations), float)[:, None, None]
+        closes_at = np.maximum(height - depth_m, 0.0)[None]
+        clear = np.ones((rotations, n, n), bool)
+        for side in (-1.0, 1.0):
+            r, c = (np.rint(np.asarray(v, float)).astype(int)
+                    for v in grid.world_to_pixel(x + side * FINGER_PAD_M * np.cos(yaws), y + side * FINGER_PAD_M * np.sin(yaws)))
+            inside = (r >= 0) & (r < n) & (c >= 0) & (c < n)
+            clear &= np.where(inside, top[r.clip(0, n - 1), c.clip(0, n - 1)], 0.0) <= closes_at
+        return clear
+
+    torch.set_num_threads(1)
+    cfg = load_config("blocks")
+    agent = load_agent(args.policy, cfg)
+    env = make_eval_env(cfg, agent)
+    if args.finger_mask:
+        fixtures, last = env.action_mask, {}
+
+        def remember(call):  # the env's last observation, which its mask is of
+            def wrapped(*a, **kw):
+                out = call(*a, **kw)
+                last["heightmap"] = out[0]["heightmap"]
+                return out
+            return wrapped
+
+        env.reset, env.step = remember(env.reset), remember(env.step)
+
+        def masked() -> np.ndarray:
+            rotations, n = cfg.learning.rotations, cfg.heightmap.pixels
+            mask = fixtures()
+            mask = np.ones((2, rotations, n, n), bool) if mask is None else mask.copy()
+            clear = pads_clear(last["heightmap"], env.grid, rotations, cfg.primitive.grasp_depth_m)
+            if (mask[Primitive.GRASP] & clear).any():
+                mask[Primitive.GRASP] &= clear
+            return mask
+
+        env.action_mask = masked
+    files = xu_case_files()
+    jobs = dict(case_jobs(files, trials=args.trials))
+    first_decisions: list[tuple[str, np.ndarray, np.ndarray, object]] = []
+
+    class GraspPlaces:
+        def __init__(self) -> None:
+            self.outcomes: dict[str, Counter] = {"fingers_on_tops": Counter(), "fingers_clear": Counter()}
+            self.kind: str | None = None
+            self.draw: str | None = None
+
+        def before(self, env, heightmap, feasible, action) -> None:
+            d = action.decision
+            if self.draw is not None:
+                _, grasp_q = agent.q_maps(heightmap, push=False)
+                first_decisions.append((self.draw, heightmap, grasp_q.max(axis=0), d))
+                self.draw = None
+            self.kind = None
+            if d.primitive != Primitive.GRASP:
+                return
+            clear = pads_clear(heightmap, env.grid, agent.rotations, cfg.primitive.grasp_depth_m)[d.rotation, d.row, d.col]
+            self.kind = "fingers_clear" if clear else "fingers_on_tops"
+
+        def after(self, info) -> None:
+            if self.kind:
+                self.outcomes[self.kind][info["grasp_outcome"]] += 1
+
+    places = GraspPlaces()
+    completed: Counter = Counter()
+    grasps = held = 0
+    for case in args.cases:
+        for trial in range(args.trials):
+            seed = CASE_TRIAL_SEEDS * case + trial
+            places.draw = files[case].name if trial == 0 else None
+            record = run_episode(env, agent, seed=seed, scene=jobs[seed], observer=places)
+            completed[files[case].name] += record.success
+            grasps, held = grasps + record.grasps, held + record.grasps_held_target
+    result = {"policy": str(args.policy), "trials": args.trials, "cases": [files[c].name for c in args.cases],
+              "finger_mask": args.finger_mask, "completed": dict(completed),
+              "goal_grasp_success": held / max(1, grasps), "grasps": {k: dict(v) for k, v in places.outcomes.items()}}
+    print(json.dumps(result, indent=2))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2) + "\n")
+    if args.png:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(2, len(first_decisions), figsize=(3.2 * len(first_decisions), 6.4), squeeze=False)
+        for i, (name, heightmap, q_max, d) in enumerate(first_decisions):
+            axes[0, i].imshow(heightmap * 1000, cmap="viridis")
+            axes[0, i].set_title(f"{name}\nheightmap (mm)", fontsize=8)
+            axes[1, i].imshow(q_max, cmap="magma")
+            axes[1, i].set_title(f"grasp Q, max over rotations\nchosen: {Primitive(d.primitive).name.lower()}", fontsize=8)
+            for ax in axes[:, i]:
+                ax.plot(d.col, d.row, "c+", ms=14, mew=2)
+                ax.set_xticks([]), ax.set_yticks([])
+        fig.tight_layout()
+        args.png.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(args.png, dpi=90)
+
+
+if __name__ == "__main__":
+    main()
