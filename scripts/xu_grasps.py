@@ -44,6 +44,7 @@ def main() -> None:
     from stablegrasp.evaluation.evaluate import CASE_TRIAL_SEEDS, case_jobs, load_agent, make_eval_env, run_episode, xu_case_files
     from stablegrasp.geometry.heightmap import yaw_of_rotation
     from stablegrasp.primitive import Primitive
+    from stablegrasp.storage import write_json
 
     def pads_clear(heightmap, grid, rotations: int, depth_m: float) -> np.ndarray:
         """(R, N, N): whether both open finger pads of the grasp at (k, row, col) land no higher than
@@ -90,7 +91,7 @@ def main() -> None:
 
         env.action_mask = masked
     files = xu_case_files()
-    jobs = dict(case_jobs(files, trials=args.trials))
+    jobs = case_jobs(files, trials=args.trials)
     first_decisions: list[tuple[str, np.ndarray, np.ndarray, object]] = []
 
     class GraspPlaces:
@@ -118,20 +119,21 @@ def main() -> None:
     places = GraspPlaces()
     completed: Counter = Counter()
     grasps = held = 0
-    for case in args.cases:
-        for trial in range(args.trials):
-            seed = CASE_TRIAL_SEEDS * case + trial
-            places.draw = files[case].name if trial == 0 else None
-            record = run_episode(env, agent, seed=seed, scene=jobs[seed], observer=places)
-            completed[files[case].name] += record.success
-            grasps, held = grasps + record.grasps, held + record.grasps_held_target
+    for seed, scene in jobs:
+        # case_jobs numbers a perturbed trial CASE_TRIAL_SEEDS * case + trial, an unperturbed case by its index
+        case, trial = divmod(seed, CASE_TRIAL_SEEDS) if args.trials > 1 else (seed, 0)
+        if case not in args.cases:
+            continue
+        places.draw = files[case].name if trial == 0 else None
+        record = run_episode(env, agent, seed=seed, scene=scene, observer=places)
+        completed[files[case].name] += record.success
+        grasps, held = grasps + record.grasps, held + record.grasps_held_target
     result = {"policy": str(args.policy), "trials": args.trials, "cases": [files[c].name for c in args.cases],
               "finger_mask": args.finger_mask, "completed": dict(completed),
               "goal_grasp_success": held / max(1, grasps), "grasps": {k: dict(v) for k, v in places.outcomes.items()}}
     print(json.dumps(result, indent=2))
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2) + "\n")
+        write_json(args.json, result)
     if args.png:
         import matplotlib
 
