@@ -4,6 +4,9 @@ VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 export MUJOCO_GL ?= egl
+# Some machines set PYTHONDONTWRITEBYTECODE=1: then every process (each test's subprocess, each Ray
+# worker) compiles torch, ray and mujoco's Python from source again, about 10 s of CPU a process.
+unexport PYTHONDONTWRITEBYTECODE
 
 APT_PACKAGES := libegl1 libgl1-mesa-dri libegl-mesa0
 

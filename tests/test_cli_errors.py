@@ -17,6 +17,8 @@ from stablegrasp.cli.main import main
          "--entropy-threshold must be a finite number"),
         (["evaluate", "--objects", "suspension", "--policy", "pretrained", "--method", "vpg", "--entropy-threshold", "1"],
          "without the entropy gate"),
+        (["evaluate", "--objects", "suspension", "--policy", "pretrained", "--method", "vpg", "--action-prior", "on"],
+         "whose rule has no action prior"),
         (["benchmark", "--out", "x", "--variants", "ours-but-better"], "unknown variant 'ours-but-better'"),
         (["evaluate", "--objects", "blocks", "--policy", "pretrained", "--xu-cases", "--trials", "0"],
          "--trials must be 1..1000, not 0"),

@@ -82,6 +82,9 @@ class FakeCell:
                 return FakeGrasp(True, None, i, np.array([0.0005, 0.0]), 0.01)
         return FakeGrasp(True, None, None, np.zeros(2), 0.0)
 
+    def check(self, primitive, x, y, z, yaw):
+        return ("no IK solution" if primitive == Primitive.GRASP else "leaves the workspace") if self.refuse else None
+
     def push(self, x, y, z, yaw):
         self.calls.append(("push", x, y, z, yaw))
         if self.refuse:
@@ -236,3 +239,33 @@ def test_a_table_leaves_every_action_feasible_and_a_grasp_reports_its_outcome(cf
     n = cfg.heightmap.pixels
     _, _, _, _, info = env.step((Primitive.GRASP, 0, n // 2, n // 2))
     assert info["grasp_outcome"] == "held_target"
+
+
+class ChooseyCell(FakeCell):
+    """Refuses the first action it is asked about after each primitive (and after a reset)."""
+
+    def __init__(self, cfg) -> None:
+        super().__init__(cfg)
+        self.asked: list[tuple] = []
+        self._refused_since = len(self.calls) - 1
+
+    def check(self, primitive, x, y, z, yaw):
+        self.asked.append((int(primitive), x, y, z, yaw))
+        if self._refused_since == len(self.calls):
+            return None
+        self._refused_since = len(self.calls)
+        return "no IK solution at tool position (0.1, 0.2, 0.3)"
+
+
+def test_the_greedy_loop_passes_over_what_the_cell_would_refuse_without_spending_an_action(cfg):
+    from stablegrasp.evaluation.evaluate import run_episode
+    from stablegrasp.policy.agent import Agent
+
+    cell = ChooseyCell(cfg)
+    env = GraspEnv(cfg, reward=make_reward(Method("ours"), cfg.reward), phase="clutter", sim=cell, scenes=fake_scene)
+    record = run_episode(env, Agent(cfg, Method("ours"), seed=1), seed=5)
+    assert record.refusals == {}  # nothing executed was refused
+    assert sum(record.refused_ahead.values()) == record.actions == len(cell.calls) >= 1
+    assert all(kind.endswith(": no IK solution at tool position") for kind in record.refused_ahead)
+    executed = [(1 if c[0] == "push" else 0, *c[1:]) for c in cell.calls]
+    assert executed == cell.asked[1::2] and not set(executed) & set(cell.asked[::2])

@@ -8,7 +8,7 @@ from stablegrasp.method import VARIANTS, Method
 
 def test_variant_names_round_trip_in_the_benchmarks_order():
     assert list(VARIANTS) == ["ours", "vpg", "vpg-two-phase", "ours-no-entropy-gate", "ours-no-action-prior",
-                              "ours-no-stability-reward"]
+                              "ours-no-stability-reward", "ours-no-prior-exploration"]
     for name in VARIANTS:
         assert Method.from_variant(name).variant == name
     assert Method.from_variant("ours-no-action-prior") == Method("ours", action_prior=False)

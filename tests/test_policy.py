@@ -9,7 +9,7 @@ from stablegrasp.geometry.heightmap import HeightmapGrid, yaw_of_rotation
 from stablegrasp.method import Method
 from stablegrasp.policy.agent import Agent, resolve_policy
 from stablegrasp.policy.network import QNetwork, RotatedQ, canvas_size
-from stablegrasp.policy.selection import Decision, SelectionRule, grasp_scores, select
+from stablegrasp.policy.selection import MAX_CHECKS, Decision, SelectionRule, best_accepted, best_pixel, grasp_scores, select
 from stablegrasp.primitive import Primitive
 
 R, N = 16, 40
@@ -139,6 +139,12 @@ def test_exploration_with_the_prior_grasps_on_objects():
     for _ in range(6):
         a = agent.act(hm, epsilon=1.0, primitive=Primitive.GRASP)
         assert a.explored and a.decision.primitive == Primitive.GRASP and hm[a.decision.row, a.decision.col] == 0.02
+    # freed from the prior, exploration draws over every cell (20 of 6400 occupied here); the prior still selects
+    free = Agent(cfg, Method("ours", prior_exploration=False), seed=3)
+    drawn = [free.act(hm, epsilon=1.0, primitive=Primitive.GRASP).decision for _ in range(6)]
+    assert any(hm[d.row, d.col] < 0.002 for d in drawn) and free.rule.action_prior
+    greedy = free.act(hm, primitive=Primitive.GRASP).decision
+    assert hm[greedy.row, greedy.col] == 0.02
     vpg = Agent(cfg, Method("vpg"), seed=3)
     primitives = {vpg.act(hm, epsilon=1.0).decision.primitive for _ in range(12)}
     assert primitives == {Primitive.GRASP, Primitive.PUSH}
@@ -177,6 +183,23 @@ def test_weights_round_trip_and_bad_files(tmp_path):
     del untagged["padding"]
     torch.save(untagged, tmp_path / "untagged.pt")
     assert np.allclose(zeros.q_maps(hm)[1], Agent.load(tmp_path / "untagged.pt", cfg).q_maps(hm)[1])
+
+
+def test_evaluation_can_switch_the_prior_and_the_threshold_of_trained_weights(tmp_path):
+    from stablegrasp.evaluation.evaluate import load_agent
+
+    cfg = load_config("suspension")
+    Agent(cfg, Method("ours"), threshold=0.8).save(tmp_path / "ours.pt")
+    Agent(cfg, Method("vpg")).save(tmp_path / "vpg.pt")
+    as_trained = load_agent(tmp_path / "ours.pt", cfg)
+    assert as_trained.rule.action_prior and as_trained.rule.threshold == 0.8
+    switched = load_agent(tmp_path / "ours.pt", cfg, 0.5, action_prior=False)
+    assert not switched.rule.action_prior and switched.rule.threshold == 0.5 and switched.rule.entropy_gate
+    assert not switched.metadata()["action_prior"]  # what an evaluation's JSON records as its policy
+    hm = np.random.default_rng(0).uniform(0, 0.05, (cfg.heightmap.pixels,) * 2).astype(np.float32)
+    assert np.array_equal(switched.q_maps(hm)[1], as_trained.q_maps(hm)[1])  # the networks as trained
+    with pytest.raises(UserError, match="vpg's, whose rule has no action prior"):
+        load_agent(tmp_path / "vpg.pt", cfg, action_prior=True)
 
 
 def test_replicate_padding_gives_the_canvas_edge_no_features_of_its_own():
@@ -264,3 +287,37 @@ def test_excluded_actions_and_their_neighbours_are_not_chosen():
     second = select(push_q, grasp_q, hm, 9.0, rule(), excluded=[first])
     # (1, 3, 3) is a neighbour of the first, (0, 2, 2) the same place at another rotation
     assert (second.rotation, second.row, second.col) == (0, 5, 0)
+
+
+def test_an_action_the_cell_would_refuse_is_passed_over_for_the_next_best():
+    push_q, grasp_q = maps(3)
+    hm = np.zeros((N, N), np.float32)
+    best = best_pixel(Primitive.PUSH, push_q, grasp_q, hm, rule())
+    asked = []
+
+    def check(d):  # refuses the best push and, at its rotation, the whole row it lies on
+        asked.append(d)
+        return "tool position outside the workspace box" if (d.rotation, d.row) == (best.rotation, best.row) else None
+
+    chosen, reasons = best_accepted(Primitive.PUSH, push_q, grasp_q, hm, rule(), check)
+    assert asked[0] == best and chosen == asked[-1] and len(reasons) == len(asked) - 1 >= 1
+    masked = push_q.copy()
+    masked[best.rotation, best.row] = -np.inf
+    assert (chosen.rotation, chosen.row, chosen.col) == np.unravel_index(np.argmax(masked), masked.shape)
+    # an accepting cell changes nothing; one that refuses all is asked MAX_CHECKS times, then the best goes ahead
+    assert best_accepted(Primitive.PUSH, push_q, grasp_q, hm, rule(), lambda d: None) == (best, [])
+    chosen, reasons = best_accepted(Primitive.PUSH, push_q, grasp_q, hm, rule(), lambda d: "no IK solution")
+    assert chosen == best and reasons == ["no IK solution"] * MAX_CHECKS
+
+
+def test_the_agent_acts_on_the_first_greedy_action_the_cell_accepts():
+    cfg = load_config("suspension")
+    agent = Agent(cfg, Method("ours"))
+    hm = np.zeros((cfg.heightmap.pixels,) * 2, np.float32)
+    hm[30:40, 30:40] = 0.02
+    plain = agent.act(hm, primitive=Primitive.GRASP)
+    refused = {(plain.decision.rotation, plain.decision.row, plain.decision.col)}
+    action = agent.act(hm, primitive=Primitive.GRASP,
+                       check=lambda d: "no IK solution" if (d.rotation, d.row, d.col) in refused else None)
+    assert action.refused_ahead == ("no IK solution",) and action.decision != plain.decision
+    assert action.greedy == action.decision and plain.refused_ahead == ()

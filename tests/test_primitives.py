@@ -7,6 +7,7 @@ import pytest
 
 from stablegrasp.config import load_config
 from stablegrasp.geometry.heightmap import yaw_of_rotation
+from stablegrasp.primitive import Primitive
 from stablegrasp.world import cell as cell_layout
 from stablegrasp.world import primitives
 from stablegrasp.world.sim import SimCell
@@ -55,6 +56,7 @@ def test_held_part_slips_less_than_a_millimetre(cell: SimCell) -> None:
 def test_push_moves_the_object_along_yaw(cell: SimCell) -> None:
     cell.load_scene(box_scene([((0.04, 0.04, 0.04), 0.0, 0.0, 0.0)]))
     yaw = yaw_of_rotation(ROTATIONS // 4, ROTATIONS)  # +y
+    assert cell.check(Primitive.PUSH, 0.0, -0.06, 0.015, yaw) is None
     outcome = cell.push(0.0, -0.06, 0.015, yaw)
     assert outcome.executed and outcome.refused is None
     x, y = cell.object_xy(0)
@@ -74,9 +76,12 @@ def test_unreachable_or_colliding_poses_are_refused_with_a_reason(cell: SimCell,
     cell.load_scene(box_scene([((0.04, 0.04, 0.04), 0.0, 0.0, 0.0)]))
     before = cell.objects()[0].pose.copy()
     joints = cell.arm.joints()
+    # asked first, the cell gives the reason the primitive then gives, and moves nothing either way
+    asked = cell.check(Primitive.GRASP, *pose), cell.check(Primitive.PUSH, *pose)
     outcome = cell.grasp(*pose)
-    assert not outcome.executed and words in outcome.refused
-    assert not cell.push(*pose).executed
+    assert not outcome.executed and words in outcome.refused and asked[0] == outcome.refused
+    pushed = cell.push(*pose)
+    assert not pushed.executed and asked[1] == pushed.refused
     np.testing.assert_allclose(cell.arm.joints(), joints)  # nothing moved
     np.testing.assert_allclose(cell.objects()[0].pose, before)
 

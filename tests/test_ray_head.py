@@ -16,6 +16,9 @@ import time
 from pathlib import Path
 
 import pytest
+import ray
+
+from stablegrasp.cluster import ray_session
 
 RAY = Path(sys.executable).parent / "ray"
 PORT = 26379
@@ -81,14 +84,13 @@ def test_train_joins_a_ray_head_at_an_address(tmp_path):
         lines = [json.loads(line) for line in (out / "actions.jsonl").read_text().splitlines()]
         assert [line["step"] for line in lines] == [1, 2, 3, 4]
         assert (out / "weights.pt").is_file()
-        # Without --ray-address the command starts a Ray of its own, with the head up beside it and
-        # RAY_ADDRESS naming it: it asks for 2 workers, which the 1-CPU head could not place.
-        alone = subprocess.run(
-            [str(RAY.parent / "stablegrasp"), "train", "--objects", "suspension", "--method", "vpg", "--steps", "4",
-             "--workers", "2", "--out", str(tmp_path / "alone"), "--quiet"],
-            capture_output=True, text=True, timeout=120, env={**os.environ, "RAY_ADDRESS": f"127.0.0.1:{PORT}"})
-        assert alone.returncode == 0, alone.stderr[-2000:]
-        assert "127.0.0.1:26379" not in alone.stderr
+        # Without an address a command starts a Ray of its own, even with the head up beside it and
+        # RAY_ADDRESS naming it (ray.init's default would join that head).
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setenv("RAY_ADDRESS", f"127.0.0.1:{PORT}")
+            with ray_session(None, num_cpus=1):
+                assert ray.get_runtime_context().gcs_address != f"127.0.0.1:{PORT}"
+        assert not ray.is_initialized()
     finally:
         _stop_head(temp_dir)
         shutil.rmtree(temp_dir, ignore_errors=True)

@@ -49,6 +49,9 @@ class ScriptedCell:
     def push(self, x, y, z, yaw):
         return PrimitiveResult(True)
 
+    def check(self, primitive, x, y, z, yaw):
+        return None
+
     def place_held(self):
         self.placed.append(self.held)
 
@@ -110,6 +113,24 @@ def test_an_action_that_was_refused_or_changed_nothing_is_not_repeated():
     chosen = [(s.primitive, s.rotation, *s.pixel) for s in report.steps]
     assert report.steps[0].refused == "out of reach"
     assert len(set(chosen)) == len(chosen) == CFG.action_budget
+
+
+def test_an_action_the_cell_would_refuse_is_passed_over_before_it_costs_one():
+    cell = ScriptedCell(SCENE, script=[])
+    asked, executed = [], []
+
+    def check(primitive, x, y, z, yaw):  # refuses the first action asked about for each step
+        asked.append((x, y, z, yaw))
+        return None if len(asked) > 2 * len(executed) + 1 else "no IK solution at tool position"
+
+    def grasp(x, y, z, yaw):
+        executed.append((x, y, z, yaw))
+        return GraspResult(True, object_detected=True)  # nothing held, but not a miss: grasps go on
+
+    cell.check, cell.grasp = check, grasp
+    (report,) = planner(cell).run()
+    assert report.actions == CFG.action_budget and all(s.refused is None for s in report.steps)
+    assert executed == asked[1::2] and [tuple(s.pose) for s in report.steps] == executed
 
 
 def test_a_grasp_that_closed_on_nothing_is_followed_by_a_push():

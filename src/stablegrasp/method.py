@@ -6,7 +6,10 @@
 trainer's settings, the agent, the selection rule and the reward function take it.
 
 The switches are ours' ablations: the entropy gate (else the larger Q maximum chooses the primitive),
-the action prior (else the plain argmax of Q) and the stability reward (else 1 for any held target).
+the action prior (else the plain argmax of Q), the stability reward (else 1 for any held target) and
+the prior's hold on exploration (else ε-exploration grasps are drawn over every cell, not only the
+occupied ones, while the prior still selects the greedy grasp: it separates what the prior does to
+the actions training explores from what it does to the actions it exploits).
 VPG has none of the three: a ``vpg`` Method has them off whatever it was built with, so that
 settings.json records what ran (0.5.0's ``stablegrasp train --method vpg`` recorded them on).
 
@@ -23,7 +26,7 @@ from stablegrasp.errors import UserError
 NAMES = ("ours", "vpg")
 # (field, its --no-* flag and variant suffix)
 SWITCHES = (("entropy_gate", "no-entropy-gate"), ("action_prior", "no-action-prior"),
-            ("stability_reward", "no-stability-reward"))
+            ("stability_reward", "no-stability-reward"), ("prior_exploration", "no-prior-exploration"))
 
 
 @dataclass(frozen=True)
@@ -32,6 +35,7 @@ class Method:
     entropy_gate: bool = True
     action_prior: bool = True
     stability_reward: bool = True
+    prior_exploration: bool = True  # with the prior: exploration grasps on occupied cells only
     two_phase: bool | None = None  # phase 1 first; None: the method's own (ours yes, VPG no)
 
     def __post_init__(self) -> None:
@@ -45,14 +49,16 @@ class Method:
 
     @classmethod
     def from_flags(cls, name: str, *, no_entropy_gate: bool = False, no_action_prior: bool = False,
-                   no_stability_reward: bool = False, two_phase: bool = False) -> "Method":
+                   no_stability_reward: bool = False, no_prior_exploration: bool = False,
+                   two_phase: bool = False) -> "Method":
         """The method of ``stablegrasp train``'s flags; a ``--no-*`` switch with vpg, or ``--two-phase``
         with ours, is a UserError."""
-        if name == "vpg" and (no_entropy_gate or no_action_prior or no_stability_reward):
+        if name == "vpg" and (no_entropy_gate or no_action_prior or no_stability_reward or no_prior_exploration):
             raise UserError("the --no-* ablation switches apply to --method ours "
                             "(VPG has neither gate, prior nor stability reward)")
         return cls(name, entropy_gate=not no_entropy_gate, action_prior=not no_action_prior,
-                   stability_reward=not no_stability_reward, two_phase=True if two_phase else None)
+                   stability_reward=not no_stability_reward, prior_exploration=not no_prior_exploration,
+                   two_phase=True if two_phase else None)
 
     @classmethod
     def from_variant(cls, variant: str) -> "Method":
@@ -85,5 +91,6 @@ VARIANTS: dict[str, Method] = {
         Method("ours", entropy_gate=False),
         Method("ours", action_prior=False),
         Method("ours", stability_reward=False),
+        Method("ours", prior_exploration=False),
     )
 }

@@ -28,7 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, type=Path, help="benchmark directory")
     p.add_argument("--objects", nargs="+", default=list(OBJECT_SETS), help="object sets (default: all)")
     p.add_argument("--variants", nargs="+", default=["ours", "vpg"],
-                   help="ours, vpg, vpg-two-phase, ours-no-entropy-gate, ours-no-action-prior, ours-no-stability-reward")
+                   help="ours, vpg, vpg-two-phase, ours-no-entropy-gate, ours-no-action-prior, ours-no-stability-reward, "
+                        "ours-no-prior-exploration")
     p.add_argument("--steps", type=int, default=3000, help="training actions per run (default 3000)")
     p.add_argument("--episodes", type=int, default=100, help="evaluation episodes per run (default 100)")
     p.add_argument("--seed", type=int, default=0, help="training seed of every run")

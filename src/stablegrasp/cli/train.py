@@ -35,6 +35,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-entropy-gate", action="store_true", help="ours: choose the primitive by the larger Q maximum")
     p.add_argument("--no-action-prior", action="store_true", help="ours: grasp at the plain argmax of Q")
     p.add_argument("--no-stability-reward", action="store_true", help="ours: reward 1 for any held target")
+    p.add_argument("--no-prior-exploration", action="store_true",
+                   help="ours: explore grasps on every cell, not only occupied ones (the prior still selects)")
     p.add_argument("--two-phase", action="store_true",
                    help="vpg: start with the paper's phase 1 (grasps on the target alone), as ours does")
     p.add_argument("--steps", type=int, default=3000, help="training actions in total (default 3000)")
@@ -64,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
 
     check_budget(args.steps, args.seed)
     method = Method.from_flags(args.method, no_entropy_gate=args.no_entropy_gate, no_action_prior=args.no_action_prior,
-                               no_stability_reward=args.no_stability_reward, two_phase=args.two_phase)
+                               no_stability_reward=args.no_stability_reward,
+                               no_prior_exploration=args.no_prior_exploration, two_phase=args.two_phase)
     check_greedy_curve(args.eval_every, args.eval_episodes, args.until_converged)
     from stablegrasp.cluster import check_workers
 

@@ -220,6 +220,7 @@ METRIC_KEYS = (
     "in_hand_rotation_deg",
     "grasp_outcomes",
     "refusals",
+    "refused_ahead",
 )
 
 

@@ -53,16 +53,21 @@ def make_eval_env(cfg: ObjectSetConfig, agent: Agent, depth_noise: str | None = 
     return GraspEnv(cfg, reward=reward, phase="clutter", depth_noise=named_depth_noise(depth_noise))
 
 
-def load_agent(weights: Path, cfg: ObjectSetConfig, entropy_threshold: float | None = None) -> Agent:
+def load_agent(weights: Path, cfg: ObjectSetConfig, entropy_threshold: float | None = None,
+               action_prior: bool | None = None) -> Agent:
     """The policy of a weights file, gated at ``entropy_threshold`` nats instead of the file's own
-    threshold when given (a UserError for weights without the gate, or a value not finite and >= 0)."""
+    threshold, and selecting with the action prior on or off (``action_prior``) instead of as trained,
+    when given. A UserError for a threshold on weights without the gate or not finite and >= 0, and
+    for a prior on VPG's weights (its rule, the larger maximum of two plain Q maps, has none)."""
     agent = Agent.load(weights, cfg)
     if entropy_threshold is not None:
         if not agent.rule.entropy_gate:
             raise UserError(f"--entropy-threshold: {weights} chooses its primitive without the entropy gate")
         if not 0 <= entropy_threshold < math.inf:
             raise UserError(f"--entropy-threshold must be a finite number >= 0, not {entropy_threshold}")
-        agent.set_threshold(entropy_threshold)
+    if action_prior is not None and agent.method.name != "ours":
+        raise UserError(f"--action-prior: {weights} are {agent.method.name}'s, whose rule has no action prior")
+    agent.set_rule(threshold=entropy_threshold, action_prior=action_prior)
     return agent
 
 
@@ -78,9 +83,10 @@ class EvalSetup:
     entropy_threshold: float | None = None  # nats; None: the weights' own
     depth_noise: str | None = None  # l515, d435 or None
     make_env: EnvFactory | None = None  # a module-level function, which a worker can import
+    action_prior: bool | None = None  # None: as the weights were trained
 
     def build(self) -> tuple[GraspEnv, Agent]:
-        agent = load_agent(self.weights, self.cfg, self.entropy_threshold)
+        agent = load_agent(self.weights, self.cfg, self.entropy_threshold, self.action_prior)
         return make_eval_env(self.cfg, agent, self.depth_noise, self.make_env), agent
 
 
@@ -97,9 +103,11 @@ class StepObserver(Protocol):
 
 def run_episode(env: GraspEnv, agent: Agent, *, seed: int, scene: Scene | None = None,
                 observer: StepObserver | None = None) -> EpisodeRecord:
-    """One greedy episode: act until the target is held, lost, or the budget is spent; an action that
-    was refused or changed nothing is not repeated in the same state, and a grasp that closed on
-    nothing is followed by a push (:mod:`stablegrasp.policy.repeat`)."""
+    """One greedy episode: act until the target is held, lost, or the budget is spent; the cell is
+    asked about the greedy action first, and one it would refuse is passed over for the next best
+    (:func:`~stablegrasp.policy.selection.best_accepted`); an action that was refused or changed
+    nothing is not repeated in the same state, and a grasp that closed on nothing is followed by a
+    push (:mod:`stablegrasp.policy.repeat`)."""
     obs, _ = env.reset(seed=seed, options={"phase": "clutter", "scene": scene})
     record = EpisodeRecord(seed=seed)
     guard = RepeatGuard(agent.cfg.reward)
@@ -107,7 +115,10 @@ def run_episode(env: GraspEnv, agent: Agent, *, seed: int, scene: Scene | None =
     while not done:
         heightmap = obs["heightmap"]
         feasible = env.action_mask()
-        action = agent.act(heightmap, primitive=guard.primitive(), excluded=guard.skip(None, heightmap), feasible=feasible)
+        action = agent.act(heightmap, primitive=guard.primitive(), excluded=guard.skip(None, heightmap), feasible=feasible,
+                           check=lambda d: env.check((d.primitive, d.rotation, d.row, d.col)))
+        for reason in action.refused_ahead:
+            _count(record.refused_ahead, action.decision.primitive, reason)
         if observer:
             observer.before(env, heightmap, feasible, action)
         obs, _, terminated, truncated, info = env.step(action.as_env_action())
@@ -124,14 +135,18 @@ def run_episode(env: GraspEnv, agent: Agent, *, seed: int, scene: Scene | None =
         else:
             record.pushes += 1
         if info["refused"]:
-            kind = f"{info['primitive']}: {refusal_kind(info['refused'])}"
-            record.refusals[kind] = record.refusals.get(kind, 0) + 1
+            _count(record.refusals, action.decision.primitive, info["refused"])
         if info["target_held"]:
             record.success = True
             record.grasps_held_target += 1
             record.drift_mm.append(info["drift_mm"])
             record.rotation_deg.append(info["rotation_deg"])
     return record
+
+
+def _count(counts: dict[str, int], primitive: Primitive, reason: str) -> None:
+    kind = f"{Primitive(primitive).name.lower()}: {refusal_kind(reason)}"
+    counts[kind] = counts.get(kind, 0) + 1
 
 
 CURVE_SEED_BASE = 700_000

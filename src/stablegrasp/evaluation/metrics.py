@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 
@@ -30,6 +30,8 @@ class EpisodeRecord:
     rotation_deg: list[float] = field(default_factory=list)
     grasp_outcomes: dict[str, int] = field(default_factory=dict)  # outcome -> count (world.env.GRASP_OUTCOMES)
     refusals: dict[str, int] = field(default_factory=dict)  # refusal reason, coordinates left out -> count
+    # the same, of the better greedy actions the cell was asked about and refused before one it took
+    refused_ahead: dict[str, int] = field(default_factory=dict)
 
 
 def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
@@ -65,8 +67,14 @@ def summarise(episodes: Sequence[EpisodeRecord]) -> dict[str, Any]:
         "in_hand_drift_mm": float(np.mean(drift)) if drift else None,
         "in_hand_rotation_deg": float(np.mean(rot)) if rot else None,
         "grasp_outcomes": dict(sum((Counter(e.grasp_outcomes) for e in episodes), Counter()).most_common()),
-        "refusals": dict(sum((Counter(e.refusals) for e in episodes), Counter()).most_common()),
+        "refusals": _total(e.refusals for e in episodes),
+        "refused_ahead": _total(e.refused_ahead for e in episodes),
     }
+
+
+def _total(counts: Iterable[dict[str, int]]) -> dict[str, int]:
+    """Counts by key summed over episodes, the most frequent first."""
+    return dict(sum((Counter(c) for c in counts), Counter()).most_common())
 
 
 def sample_efficiency(

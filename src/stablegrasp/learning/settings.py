@@ -40,6 +40,7 @@ def resolved_settings(cfg: ObjectSetConfig, settings: TrainSettings) -> dict[str
         "entropy_gate": m.entropy_gate,
         "action_prior": m.action_prior,
         "stability_reward": m.stability_reward,
+        "prior_exploration": m.prior_exploration,
         **rest,
         "two_phase": m.two_phase,
         "optimiser": "Adam",

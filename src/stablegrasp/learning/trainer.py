@@ -329,7 +329,8 @@ class Trainer:
 
     def _title(self) -> str:
         m = self.settings.method
-        off = [name for name, on in (("gate", m.entropy_gate), ("prior", m.action_prior), ("stability", m.stability_reward)) if not on]
+        off = [name for name, on in (("gate", m.entropy_gate), ("prior", m.action_prior), ("stability", m.stability_reward),
+                                     ("prior in exploration", m.prior_exploration)) if not on]
         phases = " (two phases)" if m.name == "vpg" and m.phase1 else ""
         return f"{self.cfg.name} / {m.name}{phases}" + (f" (no {', no '.join(off)})" if off and m.name == "ours" else "")
 

@@ -34,8 +34,10 @@ from stablegrasp.geometry.entropy import heightmap_entropy
 from stablegrasp.method import Method
 from stablegrasp.policy.network import QNetworks
 from stablegrasp.policy.selection import (
+    Check,
     Decision,
     SelectionRule,
+    best_accepted,
     best_pixel,
     choose_primitive,
     gated_primitive,
@@ -58,6 +60,7 @@ class Action:
     greedy: Decision  # the greedy action; its Q is the state's value for bootstrapping
     entropy: float  # H(heightmap), nats
     explored: bool
+    refused_ahead: tuple[str, ...] = ()  # why the cell refused better greedy actions, asked before this one
 
     def as_env_action(self) -> tuple[int, int, int, int]:
         d = self.decision
@@ -88,9 +91,13 @@ class Agent:
                               centre_channel, padding)
         self.rng = np.random.default_rng(seed)
 
-    def set_threshold(self, nats: float) -> None:
-        """Gate with another entropy threshold (a rule, not learnt: the networks stay as trained)."""
-        self.rule = dataclasses.replace(self.rule, threshold=float(nats))
+    def set_rule(self, *, threshold: float | None = None, action_prior: bool | None = None) -> None:
+        """Select with another gate threshold (nats) or with the action prior switched on or off: the
+        rule is not learnt, so the networks stay as trained. None keeps that part as it is."""
+        if threshold is not None:
+            self.rule = dataclasses.replace(self.rule, threshold=float(threshold))
+        if action_prior is not None:
+            self.rule = dataclasses.replace(self.rule, action_prior=bool(action_prior))
 
     @property
     def rotations(self) -> int:
@@ -110,13 +117,14 @@ class Agent:
 
     def act(
         self, heightmap: np.ndarray, *, epsilon: float = 0.0, primitive: Primitive | None = None,
-        excluded: Sequence[Decision] = (), feasible: np.ndarray | None = None,
+        excluded: Sequence[Decision] = (), feasible: np.ndarray | None = None, check: Check | None = None,
     ) -> Action:
         """Choose an action for a heightmap (N, N) metres; ε = 0 is the greedy policy. ``primitive``:
         one the caller has decided (grasps only in phase 1 of training, a push after a grasp that closed
         on nothing, :mod:`stablegrasp.policy.repeat`), None for the policy's own choice; ``excluded``:
         actions the greedy choice must not repeat; ``feasible``: the (2, R, N, N) mask of actions the
-        cell's fixtures allow (see :mod:`stablegrasp.policy.selection`)."""
+        cell's fixtures allow; ``check``: the cell's answer to whether it would refuse an action, asked
+        about the greedy one until it accepts one (see :mod:`stablegrasp.policy.selection`)."""
         entropy = heightmap_entropy(heightmap, self.cfg.entropy)
         # With the gate (or the caller) the primitive is known before any Q map, greedy or exploring:
         # only its network runs.
@@ -125,9 +133,13 @@ class Agent:
             decided = gated_primitive(entropy, self.rule, heightmap, feasible)
         push_q, grasp_q = self.q_maps(heightmap, push=decided != Primitive.GRASP, grasp=decided != Primitive.PUSH)
         chosen = decided if decided is not None else choose_primitive(push_q, grasp_q, heightmap, entropy, self.rule, feasible)
-        greedy = best_pixel(chosen, push_q, grasp_q, heightmap, self.rule, excluded, feasible)
+        refused_ahead: list[str] = []
+        if check is None:
+            greedy = best_pixel(chosen, push_q, grasp_q, heightmap, self.rule, excluded, feasible)
+        else:
+            greedy, refused_ahead = best_accepted(chosen, push_q, grasp_q, heightmap, self.rule, check, excluded, feasible)
         if epsilon <= 0 or self.rng.random() >= epsilon:
-            return Action(greedy, greedy, entropy, explored=False)
+            return Action(greedy, greedy, entropy, explored=False, refused_ahead=tuple(refused_ahead))
         # VPG's exploration draws the primitive at random where nothing decided it (both Q maps were computed).
         explored = chosen if decided is not None else Primitive(int(self.rng.integers(2)))
         if self.method.name == "vpg":
@@ -139,9 +151,10 @@ class Agent:
         return Action(Decision(explored, k, row, col, float(q_maps[k, row, col])), greedy, entropy, explored=True)
 
     def _random_action(self, primitive: Primitive, heightmap: np.ndarray, feasible: np.ndarray | None) -> tuple[int, int, int]:
-        """A uniformly random (k, row, col) of the primitive: feasible, and occupied for a grasp with the prior."""
+        """A uniformly random (k, row, col) of the primitive: feasible, and occupied for a grasp with the
+        prior (unless the method frees exploration from it, ``Method.prior_exploration``)."""
         allowed = np.ones((self.rotations, *heightmap.shape), bool) if feasible is None else feasible[primitive]
-        if primitive == Primitive.GRASP and self.rule.action_prior:
+        if primitive == Primitive.GRASP and self.rule.action_prior and self.method.prior_exploration:
             allowed = allowed & occupied_cells(heightmap)[None]
         candidates = np.argwhere(allowed)
         if not len(candidates):  # nothing occupied, or a mask that allows nothing: anywhere

@@ -34,11 +34,27 @@ state, :mod:`stablegrasp.policy.repeat`): each removes its primitive's pixels wi
 repeating itself until the budget is spent. Every rotation, because the Q maps of neighbouring
 rotations peak at the same place: excluding one rotation at a time, a push that touched nothing
 (over a part, in the air) was tried again at eight other yaws on the same spot.
+
+``check`` (:func:`best_accepted`): the greedy loops (evaluation, the task planner) ask the cell about
+the greedy action before they execute it; an action it would refuse (a push whose stroke leaves the
+workspace box, a pose with no IK solution, a path into the table or a bin wall) is passed over,
+with its 8 neighbouring pixels at that rotation, for the next best of the same primitive, and costs
+no action. 0.6.1's loop spent the action: on suspension 40 of the evaluation's 42 refused actions
+fell in the 17 episodes that failed, most of which spent the budget (docs/diagnosis.md). Refusals
+come in regions (every push near the best one strokes out of the box, or has no IK solution), so
+the search goes far down the ranking. Asked one action at a time, the suspension episodes the
+check rescued needed 6 to 3549 questions in one decision; a cap of 32 rescued almost none, and one
+of 4096 kept a teeth evaluation running past ten minutes, unfinished (bin-wall collisions are the
+slowest to check). Ruling out the refused action's neighbours too covers nine actions a question.
+The fixtures' mask (``feasible``) rules out in one array what it can tell from the heightmap's
+geometry; the check covers what it cannot (reach, joint limits, the arm's links). Training does not
+check: there a refused action earns nothing, and the networks learn from it
+(:mod:`stablegrasp.world.env`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,6 +64,13 @@ from stablegrasp.primitive import Primitive
 
 OCCUPIED_M = 0.002  # metres: AP's "s > 0" (see the module docstring)
 EXCLUDE_RADIUS_PX = 1  # an excluded action also rules out its 8 neighbouring pixels
+# Actions the cell is asked about for one decision before the best goes ahead unchecked: a bound on
+# time, about 0.1 s of workspace-box refusals (0.15 ms each), 4 s of IK refusals (8-9 ms each), 13 s of
+# collision refusals (about 26 ms each).
+MAX_CHECKS = 512
+
+# Why the cell would refuse a decision made on the current observation, or None (asked, nothing moves).
+Check = Callable[["Decision"], str | None]
 
 
 @dataclass(frozen=True)
@@ -149,25 +172,61 @@ def _without(scores: np.ndarray, primitive: Primitive, excluded: Sequence[Decisi
     if not mine:
         return scores
     scores = scores.copy()
-    n = scores.shape[-1]
-    r = EXCLUDE_RADIUS_PX
     for d in mine:
-        scores[:, max(0, d.row - r):min(n, d.row + r + 1), max(0, d.col - r):min(n, d.col + r + 1)] = -np.inf
+        scores[(slice(None), *_around(d.row, d.col))] = -np.inf
     return scores
+
+
+def _around(row: int, col: int) -> tuple[slice, slice]:
+    """The (rows, cols) slices of a pixel and its neighbours within EXCLUDE_RADIUS_PX."""
+    r = EXCLUDE_RADIUS_PX
+    return slice(max(0, row - r), row + r + 1), slice(max(0, col - r), col + r + 1)
+
+
+def _scores(primitive: Primitive, push_q: np.ndarray | None, grasp_q: np.ndarray | None, heightmap: np.ndarray,
+            rule: SelectionRule, excluded: Sequence[Decision], feasible: np.ndarray | None
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """(what the greedy choice of ``primitive`` maximises, that primitive's Q maps), both (R, N, N)."""
+    if primitive == Primitive.PUSH:
+        if push_q is None:
+            raise ValueError("a push needs push Q maps")
+        return _without(restrict(push_q, Primitive.PUSH, feasible), Primitive.PUSH, excluded), push_q
+    # A grasp is chosen only where its Q maps were computed (grasp_q not None): hence the ignore.
+    scores = restrict(grasp_scores(grasp_q, heightmap, rule), Primitive.GRASP, feasible)  # type: ignore[arg-type]
+    return _without(scores, Primitive.GRASP, excluded), grasp_q  # type: ignore[return-value]
 
 
 def best_pixel(primitive: Primitive, push_q: np.ndarray | None, grasp_q: np.ndarray | None, heightmap: np.ndarray,
                rule: SelectionRule, excluded: Sequence[Decision] = (), feasible: np.ndarray | None = None) -> Decision:
     """The greedy rotation and pixel of a given primitive, leaving out ``excluded`` and infeasible actions."""
-    if primitive == Primitive.PUSH:
-        if push_q is None:
-            raise ValueError("a push needs push Q maps")
-        k, row, col = _argmax(_without(restrict(push_q, Primitive.PUSH, feasible), Primitive.PUSH, excluded))
-        return Decision(Primitive.PUSH, k, row, col, float(push_q[k, row, col]))
-    # A grasp is chosen only where its Q maps were computed (grasp_q not None): hence the ignores.
-    scores = restrict(grasp_scores(grasp_q, heightmap, rule), Primitive.GRASP, feasible)  # type: ignore[arg-type]
-    k, row, col = _argmax(_without(scores, Primitive.GRASP, excluded))
-    return Decision(Primitive.GRASP, k, row, col, float(grasp_q[k, row, col]))  # type: ignore[index]
+    scores, q_maps = _scores(primitive, push_q, grasp_q, heightmap, rule, excluded, feasible)
+    k, row, col = _argmax(scores)
+    return Decision(primitive, k, row, col, float(q_maps[k, row, col]))
+
+
+def best_accepted(primitive: Primitive, push_q: np.ndarray | None, grasp_q: np.ndarray | None, heightmap: np.ndarray,
+                  rule: SelectionRule, check: Check, excluded: Sequence[Decision] = (),
+                  feasible: np.ndarray | None = None) -> tuple[Decision, list[str]]:
+    """The greedy action of ``primitive`` that the cell accepts, and the reasons it gave for refusing
+    the better-scored ones before it (see the module docstring). When it refuses the first
+    MAX_CHECKS, the best of all: executed, it is refused and costs its action, as without the check."""
+    scores, q_maps = _scores(primitive, push_q, grasp_q, heightmap, rule, excluded, feasible)
+    scores = scores.copy()
+    first: Decision | None = None
+    refusals: list[str] = []
+    for _ in range(MAX_CHECKS):
+        k, row, col = _argmax(scores)
+        if first is not None and scores[k, row, col] == -np.inf:
+            break  # every action left was ruled out
+        decision = Decision(primitive, k, row, col, float(q_maps[k, row, col]))
+        if first is None:
+            first = decision
+        if (reason := check(decision)) is None:
+            return decision, refusals
+        refusals.append(reason)
+        scores[(k, *_around(row, col))] = -np.inf  # its neighbours at this rotation would almost surely be refused too
+    assert first is not None  # MAX_CHECKS >= 1
+    return first, refusals
 
 
 def select(

@@ -6,8 +6,9 @@ it never reads ground truth. Per target, within the set's action budget:
 1. move the wrist camera above the target's centre (motion planner) and capture a heightmap;
    if the heightmap shows nothing where perception put the target, look again (side camera) and
    re-centre, at most ``MAX_RELOOKS`` times, without spending an action;
-2. the agent decides push or grasp (entropy gate) and where (Q maps, action prior), never repeating
-   an action that was refused or changed nothing in this same state
+2. the agent decides push or grasp (entropy gate) and where (Q maps, action prior), passing over
+   actions the cell says it would refuse (:func:`~stablegrasp.policy.selection.best_accepted`) and
+   never repeating an action that was refused or changed nothing in this same state
    (:class:`~stablegrasp.policy.repeat.RepeatGuard`);
 3. execute the primitive at the pose :func:`~stablegrasp.geometry.action.action_pose` gives;
 4. look again: after a grasp that holds something, the held object is placed in the drop zone and
@@ -83,6 +84,9 @@ class Workcell(Protocol):
     def grasp(self, x: float, y: float, z: float, yaw: float) -> GraspResult: ...
 
     def push(self, x: float, y: float, z: float, yaw: float) -> PrimitiveResult: ...
+
+    def check(self, primitive: Primitive, x: float, y: float, z: float, yaw: float) -> str | None:
+        """Why the cell would refuse this grasp or push from where the arm is now, or None; nothing moves."""
 
     def place_held(self) -> None:
         """Put the object in the gripper into the drop zone."""
@@ -266,10 +270,18 @@ class TaskPlanner:
              excluded: Sequence[Decision], primitive: Primitive | None) -> tuple[StepRecord, Decision]:
         feasible = action_mask(heightmap, grid, self.cell.surface_bounds, self.agent.rotations,
                                self.cfg.primitive.push_length_m)
-        action = self.agent.act(heightmap, primitive=primitive, excluded=excluded, feasible=feasible)
+
+        def pose_of(d: Decision) -> tuple[float, float, float, float]:
+            return action_pose(d.primitive, d.rotation, d.row, d.col, heightmap, grid, self.agent.rotations,
+                               self.cell.surface_z, self.cfg.primitive)
+
+        action = self.agent.act(heightmap, primitive=primitive, excluded=excluded, feasible=feasible,
+                                check=lambda d: self.cell.check(d.primitive, *pose_of(d)))
         d = action.decision
-        pose = action_pose(d.primitive, d.rotation, d.row, d.col, heightmap, grid, self.agent.rotations,
-                           self.cell.surface_z, self.cfg.primitive)
+        pose = pose_of(d)
+        if action.refused_ahead:
+            self.log(f"  passed over {len(action.refused_ahead)} better actions the cell would refuse "
+                     f"(first: {action.refused_ahead[0]})")
         name = Primitive(d.primitive).name.lower()
         why = ("the last grasp closed on nothing" if primitive is not None
                else f"entropy {action.entropy:.3f} vs threshold {self.agent.rule.threshold:.3f}")

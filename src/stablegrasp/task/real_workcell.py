@@ -50,6 +50,7 @@ from stablegrasp.hardware.errors import MotionRefused
 from stablegrasp.hardware.wrist_view import ViewingArm, view_joints, view_tcp, wrist_heightmap
 from stablegrasp.interfaces import DepthCamera
 from stablegrasp.perception.detect import Detection
+from stablegrasp.primitive import Primitive
 from stablegrasp.task.planner import GraspResult
 from stablegrasp.world import primitives
 from stablegrasp.world.primitives import PlanningArm, PrimitiveResult
@@ -141,6 +142,9 @@ class RealWorkcell:
 
     def push(self, x: float, y: float, z: float, yaw: float) -> PrimitiveResult:
         return primitives.push(self.arm, x, y, z, yaw, self.objects.primitive)
+
+    def check(self, primitive: Primitive, x: float, y: float, z: float, yaw: float) -> str | None:
+        return primitives.check(self.arm, primitive, x, y, z, yaw, self.objects.primitive)
 
     def place_held(self) -> None:
         place = pose_matrix(self.cfg.robot.place_pose)

@@ -23,6 +23,7 @@ from stablegrasp.geometry.heightmap import SurfaceBounds
 from stablegrasp.perception.detect import Detection, perceive, side_image_size
 from stablegrasp.planning.motion import plan_joint_path
 from stablegrasp.planning.validity import CollisionChecker
+from stablegrasp.primitive import Primitive
 from stablegrasp.task.planner import GraspResult
 from stablegrasp.world.cell import side_intrinsics
 from stablegrasp.world.objects.blocks import VPG_COLOURS
@@ -138,6 +139,9 @@ class SimWorkcell:
 
     def push(self, x: float, y: float, z: float, yaw: float) -> PrimitiveResult:
         return self._recorded(lambda: self.sim.push(x, y, z, yaw))
+
+    def check(self, primitive: Primitive, x: float, y: float, z: float, yaw: float) -> str | None:
+        return self.sim.check(primitive, x, y, z, yaw)
 
     def place_held(self) -> None:
         """Nothing left to do: the simulated grasp already put the held object into the drop zone."""

@@ -14,7 +14,8 @@ held by a grasp is removed from the scene; a held target ends the episode (``ter
 a target that left the work cell, lies where the wrist camera cannot be brought above it, or whose
 centre lies outside the work surface (pushed out of a bin), ends it too (failure).
 ``cfg.action_budget`` actions truncate it.
-A refused primitive changes nothing but still costs an action.
+A refused primitive changes nothing but still costs an action; :meth:`GraspEnv.check` asks the cell
+first without spending one.
 
 ``info`` holds the ground truth: target_id, held_id, target_held, drift_mm, rotation_deg,
 entropy_before, entropy_after, refused (reason or None), executed, primitive, pose (x, y, z, yaw),
@@ -80,7 +81,7 @@ def refusal_kind(reason: str) -> str:
 
 
 class GraspEnv(gym.Env):
-    metadata = {"render_modes": []}
+    metadata: dict[str, Any] = {"render_modes": []}
 
     def __init__(
         self,
@@ -195,6 +196,14 @@ class GraspEnv(gym.Env):
         """World pose (x, y, z, yaw) of an action on the current observation (:mod:`stablegrasp.geometry.action`)."""
         return action_pose(primitive, k, row, col, self._heightmap, self._grid, self.cfg.learning.rotations,
                            self.sim.surface_z, self.cfg.primitive)
+
+    def check(self, action) -> str | None:
+        """Why the cell would refuse ``action`` (as :meth:`step` takes it) on the current observation,
+        or None; nothing moves and no action is spent. A greedy loop asks before it steps
+        (:mod:`stablegrasp.policy.selection`); training does not, so a refusal still costs an action
+        there and earns nothing."""
+        primitive, k, row, col = (int(v) for v in action)
+        return self.sim.check(Primitive(primitive), *self.pose_of(primitive, k, row, col))
 
     def _execute(self, primitive: int, x: float, y: float, z: float, yaw: float):
         """Run the primitive in the cell: (its result, the held object's id, and for a held target its

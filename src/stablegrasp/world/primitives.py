@@ -13,7 +13,9 @@ and closes there; the pads meet a part at about z unless it is wider than 50 mm.
 shaft, a spring lying down) holds when the pads meet it below its widest line, i.e. z below its axis.
 
 Before anything moves, the whole chain of straight tool motions is checked (``arm.check_linear``); a
-refused primitive returns the reason and moves nothing. Ground truth is never read here: a simulator
+refused primitive returns the reason and moves nothing. :func:`check` runs the same check alone, so that
+a greedy loop can pass over an action the cell would refuse without spending one
+(:mod:`stablegrasp.policy.selection`). Ground truth is never read here: a simulator
 passes ``on_closed`` / ``on_held`` callbacks, called when the fingers have closed and at the end of the
 hold, and measures what it needs there.
 
@@ -32,6 +34,7 @@ import numpy as np
 
 from stablegrasp.config import PrimitiveConfig
 from stablegrasp.interfaces import ArmWithGripper
+from stablegrasp.primitive import Primitive
 
 
 class PlanningArm(ArmWithGripper, Protocol):
@@ -66,16 +69,38 @@ def top_down_pose(x: float, y: float, z: float, yaw: float) -> np.ndarray:
     return pose
 
 
+def grasp_poses(x: float, y: float, z: float, yaw: float, cfg: PrimitiveConfig) -> list[np.ndarray]:
+    """world_T_tcp of a grasp's straight motions: above (lift_height_m up), bottom, above again."""
+    above = top_down_pose(x, y, z + cfg.lift_height_m, yaw)
+    return [above, top_down_pose(x, y, z, yaw), above]
+
+
+def push_poses(x: float, y: float, z: float, yaw: float, cfg: PrimitiveConfig) -> list[np.ndarray]:
+    """world_T_tcp of a push's straight motions: above the start, start, end (push_length_m along yaw),
+    above the end."""
+    dx, dy = cfg.push_length_m * np.cos(yaw), cfg.push_length_m * np.sin(yaw)
+    return [top_down_pose(x, y, z + cfg.lift_height_m, yaw), top_down_pose(x, y, z, yaw),
+            top_down_pose(x + dx, y + dy, z, yaw), top_down_pose(x + dx, y + dy, z + cfg.lift_height_m, yaw)]
+
+
+def check(arm: PlanningArm, primitive: Primitive, x: float, y: float, z: float, yaw: float,
+          cfg: PrimitiveConfig) -> str | None:
+    """Why :func:`grasp` or :func:`push` at this pose would be refused from where the arm is now, or
+    None; nothing moves."""
+    poses = grasp_poses if primitive == Primitive.GRASP else push_poses
+    return arm.check_linear(poses(x, y, z, yaw, cfg))
+
+
 def grasp(arm: PlanningArm, x: float, y: float, z: float, yaw: float, cfg: PrimitiveConfig,
           on_closed: Callback = None, on_held: Callback = None) -> PrimitiveResult:
     """Approach from lift_height_m above, descend with open fingers to z, close, lift, hold hold_s.
 
     The hold is skipped when the gripper reports that nothing stopped its fingers.
     """
-    above = top_down_pose(x, y, z + cfg.lift_height_m, yaw)
-    bottom = top_down_pose(x, y, z, yaw)
-    if reason := arm.check_linear([above, bottom, above]):
+    poses = grasp_poses(x, y, z, yaw, cfg)
+    if reason := arm.check_linear(poses):
         return PrimitiveResult(False, reason)
+    above, bottom, _ = poses
     arm.open_gripper()
     arm.move_linear(above)
     arm.move_linear(bottom)
@@ -95,13 +120,10 @@ def push(arm: PlanningArm, x: float, y: float, z: float, yaw: float, cfg: Primit
 
     The fingers close along the stroke direction, so the leading face is the outside of one finger.
     """
-    dx, dy = cfg.push_length_m * np.cos(yaw), cfg.push_length_m * np.sin(yaw)
-    start = top_down_pose(x, y, z, yaw)
-    end = top_down_pose(x + dx, y + dy, z, yaw)
-    above_start = top_down_pose(x, y, z + cfg.lift_height_m, yaw)
-    above_end = top_down_pose(x + dx, y + dy, z + cfg.lift_height_m, yaw)
-    if reason := arm.check_linear([above_start, start, end, above_end]):
+    poses = push_poses(x, y, z, yaw, cfg)
+    if reason := arm.check_linear(poses):
         return PrimitiveResult(False, reason)
+    above_start, start, end, above_end = poses
     arm.move_linear(above_start)
     arm.close_gripper()
     arm.move_linear(start)

@@ -21,6 +21,7 @@ from stablegrasp.config import ObjectSetConfig
 from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import HeightmapGrid, Intrinsics, heightmap_from_depth
 from stablegrasp.interfaces import ObjectState
+from stablegrasp.primitive import Primitive
 from stablegrasp.world import cell, cell_index, primitives
 from stablegrasp.world.arm import SimArm
 from stablegrasp.world.cameras import COLLISION_GROUP, SideCamera, WristDepthCamera
@@ -237,6 +238,10 @@ class SimCell:
         self._return_home()
         return GraspOutcome(True, object_detected=result.object_detected, held_id=held, drift_xy_m=drift,
                             rotation_rad=rotation, lifted_ids=lifted)
+
+    def check(self, primitive: Primitive, x: float, y: float, z: float, yaw: float) -> str | None:
+        """Why :meth:`grasp` or :meth:`push` at this pose would be refused now, or None; nothing moves."""
+        return primitives.check(self.arm, primitive, x, y, z, yaw, self.cfg.primitive)
 
     def push(self, x: float, y: float, z: float, yaw: float) -> primitives.PrimitiveResult:
         result = primitives.push(self.arm, x, y, z, yaw, self.cfg.primitive)
