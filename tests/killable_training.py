@@ -19,7 +19,7 @@ from stablegrasp.learning.trainer import Trainer  # noqa: E402
 from stablegrasp.method import Method  # noqa: E402
 from test_env import make_env  # noqa: E402
 
-SETTINGS = {"learning.checkpoint_every": 3, "learning.phase1_max_steps": 6, "learning.replay_capacity": 64}
+SETTINGS = {"learning.checkpoint_every": 3, "learning.phase1_steps": 6, "learning.replay_capacity": 64}
 
 
 def main() -> None:

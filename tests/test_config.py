@@ -29,6 +29,7 @@ def test_unknown_set_is_a_user_error():
         ({"camera": {"hfov_deg": 400.0}}, "hfov_deg must be < 170"),
         ({"learning": {"epsilon_decay_steps": -5}}, "epsilon_decay_steps must be >= 0"),
         ({"learning": {"phase1_window": 0}}, "phase1_window must be > 0"),
+        ({"learning": {"phase1_steps": -1}}, "phase1_steps must be >= 0 or null"),
         ({"primitive": {"grasp_depth_m": -0.01}}, "grasp_depth_m must be 0 to 0.1 m"),
         ({"primitive": {"push_height_m": 100.0}}, "push_height_m must be 0 to 0.1 m"),
     ],

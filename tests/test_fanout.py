@@ -38,7 +38,7 @@ def ray_cluster():
 
 @pytest.fixture(scope="module")
 def cfg():
-    return load_config("suspension").replace(action_budget=3, **{"learning.phase1_max_steps": 2})
+    return load_config("suspension").replace(action_budget=3, **{"learning.phase1_steps": 2})
 
 
 @pytest.fixture(scope="module")

@@ -21,7 +21,7 @@ from test_env import make_env
 @pytest.fixture
 def cfg():
     return load_config("suspension").replace(
-        **{"learning.checkpoint_every": 4, "learning.phase1_max_steps": 6, "learning.replay_capacity": 64}
+        **{"learning.checkpoint_every": 4, "learning.phase1_steps": 6, "learning.replay_capacity": 64}
     )
 
 
@@ -63,10 +63,22 @@ def test_tiny_training_run_writes_its_run_directory(cfg, tmp_path):
     assert [line["step"] for line in lines] == list(range(1, 13))
     assert {"phase", "primitive", "pixel", "rotation", "entropy", "reward", "target_held", "drift_mm"} <= set(lines[0])
     assert lines[0]["phase"] == 1 and lines[0]["primitive"] == "grasp"
-    assert t.progress.phase == 2 and t.progress.phase2_start_step >= 6  # phase 1 capped at 6 actions
+    assert t.progress.phase == 2 and t.progress.phase2_start_step >= 6  # phase 1 of 6 actions
     for name in ("checkpoint.pt", "weights.pt", "learning_curves.png"):
         assert (tmp_path / name).stat().st_size > 0
     assert len(t.replay) == 12
+
+
+def test_a_fixed_phase1_length_replaces_the_success_rule(cfg, tmp_path):
+    # A success rule that any first grasp passes would end phase 1 at the first episode end.
+    rule = {"learning.phase1_window": 1, "learning.phase1_success": 0.0, "learning.phase1_steps": None}
+    fixed = trainer(cfg.replace(**{**rule, "learning.phase1_steps": 9}), tmp_path / "fixed", steps=16)
+    fixed.run(progress=False)
+    first_end = next(step for step, _ in fixed.progress.episodes)
+    assert fixed.progress.phase2_start_step == next(step for step, _ in fixed.progress.episodes if step >= 9)
+    by_rule = trainer(cfg.replace(**rule), tmp_path / "rule", steps=16)
+    by_rule.run(progress=False)
+    assert by_rule.progress.phase2_start_step == first_end < 9
 
 
 def test_resume_restores_everything(cfg, tmp_path):
@@ -181,6 +193,7 @@ def test_outcome_summary_of_a_log_splits_greedy_grasps_and_old_lines():
     assert s["outcomes"]["closed_on_nothing"]["median_distance_px"] == pytest.approx(2.8, abs=0.05)
     assert s["refusals"] == {"path would hit the table or bin": 1}
     assert s["push_share"] == pytest.approx(0.25)
+    assert s["phase1"] == {"actions": 1, "greedy_grasps": 1, "greedy_held": 1, "explored_grasps": 0, "explored_held": 0}
 
 
 def _point(target, n=50, grasp=None):
@@ -293,7 +306,7 @@ def test_vpg_two_phase_starts_with_grasps_on_the_target_alone(cfg, tmp_path):
     t.run(progress=False)
     lines = _log(tmp_path)
     assert lines[0]["phase"] == 1 and all(x["primitive"] == "grasp" for x in lines if x["phase"] == 1)
-    assert t.progress.phase == 2  # phase 1 capped at 6 actions, as for ours
+    assert t.progress.phase == 2  # phase 1 of 6 actions, as for ours
     assert "(two phases)" in t._title()
 
 

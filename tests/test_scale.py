@@ -18,7 +18,7 @@ from test_env import make_env
 @pytest.fixture
 def cfg():
     return load_config("suspension").replace(
-        **{"learning.checkpoint_every": 4, "learning.phase1_max_steps": 6, "learning.replay_capacity": 64}
+        **{"learning.checkpoint_every": 4, "learning.phase1_steps": 6, "learning.replay_capacity": 64}
     )
 
 

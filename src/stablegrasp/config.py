@@ -168,9 +168,17 @@ class LearningConfig:
     # shipped weights divided by entropy.max_height_m, which adds up to 1 and pulled grasps to the
     # highest point whatever Q said (their weights files record it).
     prior_height_unit_m: float = 1.0
+    # Phase 1 (ours; VPG with --two-phase): grasps on the target alone. The paper ends it "once the
+    # grasping model has converged" and says no more. By default it ends at the first episode end at
+    # which the last phase1_window grasps held the target phase1_success of the time, or after
+    # phase1_max_steps actions. phase1_steps, where set, replaces that rule by a fixed length (to the
+    # first episode end at or after it): ours' exploration grasps land on the target (the prior's
+    # occupied cells) and hold before the greedy ones do, so the rule can pass before the grasp
+    # network has learnt; suspension sets 1000 (docs/diagnosis.md, "0.7.0").
     phase1_max_steps: int = 1500
-    phase1_window: int = 50  # rolling window for phase 1's convergence test
-    phase1_success: float = 0.85  # phase 1 ends when the rolling grasp success reaches this
+    phase1_window: int = 50
+    phase1_success: float = 0.85
+    phase1_steps: int | None = None
     checkpoint_every: int = 50
 
     def validate(self) -> None:
@@ -184,6 +192,8 @@ class LearningConfig:
             raise UserError("learning.rotations must be even (grasps are symmetric under half a turn)")
         if not 0 <= self.discount < 1:
             raise UserError("learning.discount must be in [0, 1)")
+        if self.phase1_steps is not None and self.phase1_steps < 0:
+            raise UserError(f"learning.phase1_steps must be >= 0 or null, not {self.phase1_steps}")
         for name in ("epsilon_start", "epsilon_end", "phase1_success"):
             if not 0 <= getattr(self, name) <= 1:
                 raise UserError(f"learning.{name} must be in [0, 1]")

@@ -14,3 +14,7 @@ scene: {layout: packed, min_objects: 7, max_objects: 7, spread_m: 0.07}
 # with them on the table; push_height_m: 5 mm clears the cap's 3 mm flange and stays below a shaft's axis
 # (`python -m stablegrasp.world.grasp_check --objects suspension`).
 primitive: {grasp_depth_m: 0.03, push_height_m: 0.005}
+# phase1_steps: phase 1 for 1000 actions, not until the last 50 grasps held 85% (which ours' exploration
+# on the lone part passed after 50-103 actions): grasp success 76.6% -> 85.7% (seed 0) and 80.7% -> 86.8%
+# (seed 1); greedy curves at 1500 and 2000 actions 0.53-0.72 -> 0.77-0.90 (docs/diagnosis.md, "0.7.0").
+learning: {phase1_steps: 1000}

@@ -5,7 +5,10 @@ many held the target, held a neighbour, closed on nothing, dropped what they clo
 refused (and why), with the median distance of each kind's pixel from the heightmap's centre (the
 target's place) and its median Q. Lines from before a log carried ``grasp_outcome`` are classified
 from ``target_held``, ``held_id`` and ``refused`` (an empty grasp then counts as closed on nothing).
-The push share and the greedy share of the same window come last.
+The push share and the greedy share of the same window come next, and last phase 1 (the target
+alone): its length in actions and what its greedy and its exploratory grasps came to. Phase 1 ends on
+the rolling success of all its grasps, and where exploration is drawn to the target (the action
+prior's occupied cells) its grasps hold before the greedy ones do (docs/diagnosis.md, 0.6.3).
 """
 
 from __future__ import annotations
@@ -61,7 +64,20 @@ def summarise_log(lines: list[dict], pixels: int, last: int = 400) -> dict:
         "refusals": dict(Counter(refusal_kind(line["refused"]) for line in grasps if line["refused"]).most_common()),
         "push_share": float(np.mean([line["primitive"] == "push" for line in window])) if window else None,
         "explored_share": float(np.mean([line["explored"] for line in window])) if window else None,
+        "phase1": phase1_summary(lines),
     }
+
+
+def phase1_summary(lines: list[dict]) -> dict:
+    """Phase 1's length (actions) and, for its greedy and its exploratory grasps, how many there were
+    and how many held the target."""
+    alone = [line for line in lines if line["phase"] == 1]
+    grasps = [line for line in alone if line["primitive"] == "grasp"]
+    held = lambda group: sum(outcome_of(line) == "held_target" for line in group)  # noqa: E731
+    greedy = [line for line in grasps if not line["explored"]]
+    explored = [line for line in grasps if line["explored"]]
+    return {"actions": len(alone), "greedy_grasps": len(greedy), "greedy_held": held(greedy),
+            "explored_grasps": len(explored), "explored_held": held(explored)}
 
 
 def _outcomes(grasps: list[dict], pixels: int) -> dict:

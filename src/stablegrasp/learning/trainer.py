@@ -26,7 +26,8 @@ every ``learning.actor_sync_every`` of its actions, while this process learns on
 
 Phases (method ``ours``): (1) grasps only, target alone at the centre ("alone" scenes), only the grasp
 network learns, until the rolling grasp success over the last ``phase1_window`` grasps reaches
-``phase1_success`` or ``phase1_max_steps`` actions have passed -- checked at episode ends; (2)
+``phase1_success`` or ``phase1_max_steps`` actions have passed, or for exactly ``phase1_steps``
+actions where a set gives that -- checked at episode ends; (2)
 clutter, both primitives, both networks. VPG: phase 2 from the first step, as VPG's paper trains it;
 ``Method.two_phase`` (:mod:`stablegrasp.method`) gives VPG the paper's phase 1 too (VPG's rewards and
 rule, our phases). ε decays linearly from ``epsilon_start`` to ``epsilon_end`` over
@@ -78,6 +79,9 @@ from stablegrasp.policy.agent import Agent
 from stablegrasp.primitive import Primitive
 from stablegrasp.storage import remove_stale_temporaries, write_json
 from stablegrasp.world.env import GraspEnv
+
+PROGRESS_WINDOW = 50  # episodes and grasps of the progress bar's rolling success rates
+
 
 class ActionSource(Protocol):
     """Where the learner's transitions come from: the in-process rollout or the Ray actors."""
@@ -282,9 +286,13 @@ class Trainer:
         lc = self.cfg.learning
         if self.progress.phase != 1:
             return
-        recent = [held for _, held in self.progress.grasps[-lc.phase1_window:]]
-        converged = len(recent) >= lc.phase1_window and np.mean(recent) >= lc.phase1_success
-        if converged or self.progress.step >= lc.phase1_max_steps:
+        if lc.phase1_steps is not None:
+            ended = self.progress.step >= lc.phase1_steps
+        else:
+            recent = [held for _, held in self.progress.grasps[-lc.phase1_window:]]
+            converged = len(recent) >= lc.phase1_window and float(np.mean(recent)) >= lc.phase1_success
+            ended = converged or self.progress.step >= lc.phase1_max_steps
+        if ended:
             self.progress.phase, self.progress.phase_start_step = 2, self.progress.step
             self.progress.phase2_start_step = self.progress.step
 
@@ -297,7 +305,7 @@ class Trainer:
         return (float(np.mean(eps)) if eps else None), (float(np.mean(grs)) if grs else None)
 
     def _postfix(self, times: StepTimes) -> str:
-        target, grasp = self.rolling_success(self.cfg.learning.phase1_window)
+        target, grasp = self.rolling_success(PROGRESS_WINDOW)
         eps = epsilon_at(self.progress.step - self.progress.phase_start_step, self.cfg)
         fmt = lambda v: "-" if v is None else f"{v:.2f}"  # noqa: E731
         total = times.sim + times.forward + times.backward + times.replay
