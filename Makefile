@@ -43,8 +43,9 @@ test: $(STAMP)
 clean:
 	rm -rf $(VENV) runs
 
-# The target-grasping table in the README (0.6.0's): every set, ours and VPG, each trained until its
-# greedy curve (100 scenes every 500 actions) converges or 5000 actions, then 200 evaluation episodes
+# The target-grasping table in the README (0.6.0's runs; suspension's ours, 0.7.0's): every set, ours
+# and VPG, each trained until its greedy curve (100 scenes every 500 actions) converges or 5000
+# actions, then 200 evaluation episodes
 # (about 15 minutes a run on one core; the runs are Ray tasks, one per core, so give it the cores or
 # the hours; resumable: run it again after a kill). Then scripts/publish_benchmark.sh.
 .PHONY: benchmark
