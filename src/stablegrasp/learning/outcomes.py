@@ -6,9 +6,10 @@ refused (and why), with the median distance of each kind's pixel from the height
 target's place) and its median Q. Lines from before a log carried ``grasp_outcome`` are classified
 from ``target_held``, ``held_id`` and ``refused`` (an empty grasp then counts as closed on nothing).
 The push share and the greedy share of the same window come next, and last phase 1 (the target
-alone): its length in actions and what its greedy and its exploratory grasps came to. Phase 1 ends on
-the rolling success of all its grasps, and where exploration is drawn to the target (the action
-prior's occupied cells) its grasps hold before the greedy ones do (docs/diagnosis.md, 0.6.3).
+alone): its length in actions and what its greedy and its exploratory grasps came to. By default
+phase 1 ends on the rolling success of all its grasps, and where exploration is drawn to the target
+(the action prior's occupied cells) its grasps hold before the greedy ones do (docs/diagnosis.md,
+"0.7.0").
 """
 
 from __future__ import annotations
