@@ -66,7 +66,7 @@ def summarise(episodes: Sequence[EpisodeRecord]) -> dict[str, Any]:
         "push_ratio": sum(e.pushes for e in episodes) / actions if actions else None,
         "in_hand_drift_mm": float(np.mean(drift)) if drift else None,
         "in_hand_rotation_deg": float(np.mean(rot)) if rot else None,
-        "grasp_outcomes": dict(sum((Counter(e.grasp_outcomes) for e in episodes), Counter()).most_common()),
+        "grasp_outcomes": _total(e.grasp_outcomes for e in episodes),
         "refusals": _total(e.refusals for e in episodes),
         "refused_ahead": _total(e.refused_ahead for e in episodes),
     }
