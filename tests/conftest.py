@@ -20,3 +20,24 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         if item.path.name in RAY_TEST_FILES:
             item.add_marker(pytest.mark.xdist_group("ray"))
+
+
+@pytest.fixture(scope="module")
+def blocks_render():
+    """Blocks development scene 1000 in the side camera: perceive's arguments up to ``colours``
+    (image, intrinsics, world_T_camera, models, surface z, empty-cell image, palette), and the cell."""
+    from stablegrasp.config import load_config
+    from stablegrasp.perception.detect import side_image_size
+    from stablegrasp.world.cell import side_intrinsics
+    from stablegrasp.world.objects.blocks import VPG_COLOURS
+    from stablegrasp.world.scenes import make_scene, object_models
+    from stablegrasp.world.sim import SimCell
+
+    cfg = load_config("blocks")
+    cell = SimCell(cfg, render_side=True)
+    models = object_models(cfg)
+    size = side_image_size(models)
+    background = cell.render_side(*size)
+    cell.load_scene(make_scene(cfg, 1000))  # a development seed
+    return (cell.render_side(*size), side_intrinsics(*size), cell.side_camera[1], models, cell.surface_z, background,
+            VPG_COLOURS), cell

@@ -45,6 +45,9 @@ from stablegrasp.cli.main import main
         (["bench", "planning", "--scenes", "0"], "--scenes must be 1..100000, not 0"),
         (["bench", "perception", "--scenes", "10000000"], "--scenes must be 1..100000"),
         (["bench", "train", "--steps", "1"], "--steps must be 2..100000000, not 1"),
+        (["train-perception", "--objects", "blocks", "--out", "p", "--scenes", "5"], "--scenes must be 10..100000, not 5"),
+        (["train-perception", "--objects", "blocks", "--out", "p", "--epochs", "0"], "--epochs must be 1..1000, not 0"),
+        (["train-perception", "--objects", "spoons", "--out", "p"], "unknown object set 'spoons'"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv, message, capsys, tmp_path, monkeypatch):
@@ -59,6 +62,14 @@ def test_corrupt_weights_file(tmp_path, capsys):
     weights.write_bytes(b"not a torch file")
     assert main(["evaluate", "--objects", "suspension", "--policy", str(weights)]) == 2
     assert "not a readable weights file" in capsys.readouterr().err
+
+
+def test_corrupt_crops_file_for_train_perception(tmp_path, capsys):
+    (tmp_path / "crops.npz").write_bytes(b"PK\x03\x04 not really a zip")
+    assert main(["train-perception", "--objects", "blocks", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "not a crops file of train-perception" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "perception.pt").exists()
 
 
 def test_argparse_errors_exit_2(capsys):

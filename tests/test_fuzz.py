@@ -301,6 +301,8 @@ def _commands(folder: Path, recording: Path) -> dict[str, list[str]]:
                       "--steps", "2", "--episodes", "1", "--workers", "0"],
         "scene": ["scene", "--objects", "teeth", "--save", str(folder / "scene.png")],
         "calibrate-entropy": ["calibrate-entropy", "--objects", "teeth", "--scenes", "1"],
+        "train-perception": ["train-perception", "--objects", "teeth", "--scenes", "10", "--epochs", "1",
+                             "--out", str(folder / "perception")],
         "real calibrate": ["real", "calibrate", "--config", str(EXAMPLE)],
         "real run": ["real", "run", "--dry-run", "--config", str(EXAMPLE), "--target-xy", "0", "0"],
         "record": ["record", "--objects", "teeth", "--seeds", "0", "--out", str(folder / "rec")],

@@ -10,11 +10,9 @@ import pytest
 from stablegrasp.config import load_config
 from stablegrasp.geometry.heightmap import Intrinsics
 from stablegrasp.perception.appearance import chromaticity, silhouette_stats
-from stablegrasp.perception.detect import Detection, colour_distance, perceive, side_image_size
+from stablegrasp.perception.detect import Detection, colour_distance, perceive
 from stablegrasp.perception.projection import PlaneGrid, plane_to_image, project_to_plane
 from stablegrasp.perception.tracking import Tracker, match
-from stablegrasp.world.cell import side_intrinsics
-from stablegrasp.world.objects.blocks import VPG_COLOURS
 from stablegrasp.world.scenes import make_scene, object_models
 from stablegrasp.world.sim import SimCell
 
@@ -82,15 +80,9 @@ def test_finds_the_suspension_parts_with_their_class(rendered):
     assert all(d.pixel_mask_area > 50 for d in detections)
 
 
-def test_blocks_by_shape_alone_on_their_resting_faces():
-    cfg = load_config("blocks")
-    cell = SimCell(cfg, render_side=True)
-    models = object_models(cfg)
-    size = side_image_size(models)
-    background = cell.render_side(*size)
-    cell.load_scene(make_scene(cfg, 1000))  # a development seed
-    detections = perceive(cell.render_side(*size), side_intrinsics(*size), cell.side_camera[1], models,
-                          cell.surface_z, background, VPG_COLOURS, resting="stable")
+def test_blocks_by_shape_alone_on_their_resting_faces(blocks_render):
+    args, cell = blocks_render
+    detections = perceive(*args, resting="stable")
     truth = cell.objects()
     pairs = match(np.array([t.pose[:2, 3] for t in truth]), np.array([d.center_xy for d in detections]), 0.03)
     assert len(pairs) >= 0.8 * len(truth)  # a block hidden behind others may be missed

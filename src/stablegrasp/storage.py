@@ -42,6 +42,20 @@ def atomic_torch_save(obj: Any, path: Path) -> None:
     atomic_write(Path(path), lambda f: torch.save(obj, f))
 
 
+def read_torch(path: Path, what: str) -> Any:
+    """torch.load of a file of the package's own (CPU tensors, no pickled code); a missing or damaged
+    file is a UserError naming ``what`` it should have been ("weights", "perception weights")."""
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"{what} file not found: {path}")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many kinds for a damaged file
+        raise UserError(f"{path}: not a readable {what} file ({type(exc).__name__})") from None
+
+
 NAME_MAX = 255  # bytes in one path component on Linux file systems
 
 

@@ -40,6 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--workers", default="0", metavar="N[,N...]",
                         help="train: Ray rollout actors, one entry per count (default 0)")
     parser.add_argument("--steps", type=int, default=60, help="train: actions per worker count (default 60)")
+    parser.add_argument("--classes-by", choices=("learned", "shape"), default="learned",
+                        help="perception: name classes with the set's shipped classifier where it has one "
+                             "(default), or by colour and silhouette alone")
     parser.add_argument("--json", type=Path, help="write the figures to this JSON file")
     parser.set_defaults(func=run)
 

@@ -2,9 +2,10 @@
 
 Each scene is loaded and settled in the simulated cell, rendered by the side camera at the size
 perception asks for the set (``side_image_size``: 640x480, or 1280x960 for small objects), and perceived with nothing but the image, the camera calibration, the empty cell's image and
-the set's models. Detections are matched one-to-one to the true objects by centre distance (within
+the set's models (and its shipped classifier, unless ``--classes-by shape``). Detections are matched one-to-one to the true objects by centre distance (within
 ``MATCH_GATE_M``); the figures are the centre error of matched objects (median, 95th percentile), the
 identification accuracy (true objects matched to a detection of the right class / all true objects),
+the classification accuracy (matched objects whose detection names their class / matched objects),
 missed objects (true objects without a detection) and spurious detections.
 
 Perception was developed on scene seeds 1000-1099; any other range, such as the default from 0, keeps the benchmark
@@ -38,7 +39,7 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
         print(f"warning: seeds {seeds.start}-{seeds.stop - 1} overlap the development seeds 1000-1099")
     cfg = load_config(args.objects, args.set)
     cell = SimCell(cfg, render_side=True)
-    view = SideView(cell)  # the empty cell, arm at home
+    view = SideView(cell, learned=args.classes_by == "learned")  # the empty cell, arm at home
 
     errors_mm: list[float] = []
     times_ms: list[float] = []
@@ -66,6 +67,7 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
         "center_error_mm_median": float(np.median(errors_mm)) if errors_mm else None,
         "center_error_mm_p95": float(np.percentile(errors_mm, 95)) if errors_mm else None,
         "identification_accuracy": identified / objects if objects else None,
+        "classification_accuracy": identified / (objects - missed) if objects > missed else None,
         "missed_objects": missed,
         "missed_fraction": missed / objects if objects else None,
         "spurious_detections": spurious,
@@ -73,6 +75,8 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
         "match_gate_m": MATCH_GATE_M,
         "image_size": list(view.size),
         "resting": view.resting,
+        "classes_by": "classifier" if view.classifier else "colour and silhouette",
+        "classifier": {k: v for k, v in view.classifier.info.items() if k != "history"} if view.classifier else None,
         "goals": {"center_error_mm_median": 5.0, "identification_accuracy": 0.95},
         "settings": config_to_dict(cfg),
     }

@@ -18,7 +18,7 @@ from stablegrasp import __version__
 from stablegrasp.errors import UserError
 
 # Modules in this folder, each adding one sub-command (or a group of them, like `real`).
-COMMANDS = ("demo", "train", "evaluate", "benchmark", "bench", "scene", "record", "calibrate_entropy", "real")
+COMMANDS = ("demo", "train", "evaluate", "benchmark", "bench", "scene", "record", "calibrate_entropy", "train_perception", "real")
 
 
 class _Parser(argparse.ArgumentParser):

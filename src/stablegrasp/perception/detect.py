@@ -1,7 +1,7 @@
 """Objects from one side-camera RGB image: class, id within the scene, centre on the work surface.
 
-OpenCV only; nothing but the image, the camera's calibration, the empty cell's reference image and the
-object set's models is used (no ground truth).
+Nothing but the image, the camera's calibration, the empty cell's reference image, the object set's
+models and, where given, the set's trained classifier is used (no ground truth).
 
 1. Foreground: pixels whose CIE Lab colour differs from the reference image of the empty cell (the
    table, bin, drop tray and the parked arm as the camera sees them without objects).
@@ -15,9 +15,11 @@ object set's models is used (no ground truth).
 4. Instances: connected regions; a region holding several objects of a compact class is split by
    k-means on its cells (k from its area against one silhouette's), and elongated classes (rods) are
    found one line segment at a time (RANSAC), so that crossing rods come apart.
-5. Class within a group: the nearest resting pose's silhouette (area, length, width on a log scale,
-   and fill), each compared on its own mid-height plane; centre: the region's centroid moved to that
-   plane minus the pose's silhouette bias (:mod:`stablegrasp.perception.appearance`).
+5. Class within a group: where a classifier is given (:mod:`stablegrasp.perception.classifier`, a
+   CNN on each instance's crop of the image), its choice among the group's classes; otherwise the
+   nearest resting pose's silhouette (area, length, width on a log scale, and fill), each compared
+   on its own mid-height plane. Centre: the region's centroid moved to the nearest pose's plane (of
+   the class chosen) minus that pose's silhouette bias (:mod:`stablegrasp.perception.appearance`).
 
 Ids number the detections by their world position (x, then y); :class:`~stablegrasp.perception.tracking.Tracker`
 keeps them stable from one image to the next.
@@ -26,12 +28,13 @@ keeps them stable from one image to the next.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
 from stablegrasp.geometry.heightmap import Intrinsics
+from stablegrasp.perception.classifier import CROP_MARGIN, CROP_PX, Classifier, instance_crop
 from stablegrasp.perception.appearance import ClassModel, Pose, chromaticity, class_models, shape_of
 from stablegrasp.perception.projection import PlaneGrid
 from stablegrasp.world.objects.model import ObjectModel
@@ -72,6 +75,7 @@ class Detection:
     pixel_mask_area: int
     area_m2: float
     shape_distance: float
+    crop: np.ndarray | None = field(default=None, compare=False, repr=False)  # the classifier's input
 
 
 @dataclass(frozen=True)
@@ -113,6 +117,7 @@ def perceive(
     colours: np.ndarray | None = None,
     *,
     resting: str = "built",
+    classifier: Classifier | None = None,
 ) -> list[Detection]:
     """Every object of ``object_set``'s classes in the side image ``rgb`` (H, W, 3) uint8.
 
@@ -120,14 +125,16 @@ def perceive(
     surface (table top or bin floor). ``colours``: (C, 3) in 0..1 when objects take their colours from
     a palette instead of their class, each colour worn by one object. ``resting``: how objects lie,
     ``"built"`` (as modelled) or ``"stable"`` (on any stable face), see
-    :mod:`stablegrasp.perception.appearance`.
+    :mod:`stablegrasp.perception.appearance`. ``classifier``: the learned class of each instance
+    (:mod:`stablegrasp.perception.classifier`); without it, colour and silhouette pick the class.
     """
     if rgb.shape != background.shape or rgb.shape[:2] != (intrinsics.height, intrinsics.width):
         raise ValueError(f"image {rgb.shape}, background {background.shape} and intrinsics disagree")
     camera = world_T_camera[:3, 3]
     groups = _groups(_class_models(object_set, camera, surface_z, resting), colours)
     labels = _colour_labels(rgb, background, groups)
-    found: list[tuple[Pose, np.ndarray, int, float, float]] = []
+    side_m = classifier.side_m if classifier else crop_side_m(object_set, world_T_camera, surface_z, resting)
+    instances = []  # (group, grid, cells, image pixels, crop)
     for g, group in enumerate(groups):
         grid = PlaneGrid((0.0, 0.0), REGION_M, CELL_M, surface_z + group.plane_height)
         image_from_grid = grid.image_from_grid(intrinsics, world_T_camera)
@@ -141,14 +148,29 @@ def perceive(
         top = cv2.morphologyEx(top, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3)))
         for cells in _instances(top, group):
             pixels = _image_pixels(cells, grid, image_from_grid, mask)
-            colour = _region_colour(rgb, pixels) if len(group.classes) > 1 else None
-            pose, xy, distance, area = _classify(cells, grid, group, camera, surface_z, colour)
-            found.append((pose, xy, len(pixels[0]), area, distance))
+            centre = grid.to_world(*cells.mean(axis=0))
+            crop = instance_crop(rgb, pixels, intrinsics, world_T_camera, grid.z0, centre, side_m)
+            instances.append((group, grid, cells, pixels, crop))
+    named: list[str | None] = [None] * len(instances)
+    if classifier is not None:
+        named = list(classifier.predict(np.array([i[4] for i in instances]).reshape(-1, 4, CROP_PX, CROP_PX),
+                                        [{p.name for p in i[0].poses} for i in instances]))
+    found = []
+    for (group, grid, cells, pixels, crop), name in zip(instances, named):
+        colour = _region_colour(rgb, pixels) if len(group.classes) > 1 and name is None else None
+        pose, xy, distance, area = _classify(cells, grid, group, camera, surface_z, colour, name)
+        found.append((pose, xy, len(pixels[0]), area, distance, crop))
     found.sort(key=lambda f: (round(float(f[1][0]), 3), float(f[1][1])))
     return [
-        Detection(i, pose.name, (float(xy[0]), float(xy[1])), pixels, area, distance)
-        for i, (pose, xy, pixels, area, distance) in enumerate(found)
+        Detection(i, pose.name, (float(xy[0]), float(xy[1])), pixels, area, distance, crop)
+        for i, (pose, xy, pixels, area, distance, crop) in enumerate(found)
     ]
+
+
+def crop_side_m(object_set: Sequence[ObjectModel], world_T_camera: np.ndarray, surface_z: float, resting: str) -> float:
+    """Side (metres) of the classifier's crops for a set: ``CROP_MARGIN`` times its longest silhouette."""
+    classes = _class_models(object_set, world_T_camera[:3, 3], surface_z, resting)
+    return CROP_MARGIN * max(p.length for c in classes for p in c.poses)
 
 
 _cached: list[tuple[tuple, list[ClassModel]]] = []
@@ -199,13 +221,16 @@ def _colour_labels(rgb: np.ndarray, background: np.ndarray, groups: list[_Group]
     """Per pixel: index of its colour group, or -1 (background or no object colour)."""
     foreground = (np.linalg.norm(_lab(rgb / 255.0) - _lab(background / 255.0), axis=-1) > FOREGROUND_DELTA)
     foreground = cv2.morphologyEx(foreground.astype(np.uint8), cv2.MORPH_OPEN, np.ones((2, 2), np.uint8)).astype(bool)
-    chroma = chromaticity(rgb)
+    rows, cols = np.nonzero(foreground)  # colours of the foreground only: a small part of the image
+    values = rgb[rows, cols]
+    chroma = chromaticity(values)
     distance = np.stack([np.min([colour_distance(chroma, c.chromaticity) for c in g.classes]
                                 if g.classes else [colour_distance(chroma, g.chromaticity)], axis=0)
-                         for g in groups], axis=-1)
-    labels = np.argmin(distance, axis=-1)
+                         for g in groups], axis=-1).reshape(len(values), len(groups))
+    labels = np.full(foreground.shape, -1, np.int64)
+    keep = (distance.min(axis=-1, initial=np.inf) <= CHROMA_GATE) & (values.max(axis=-1, initial=0) < CLIPPED)
+    labels[rows[keep], cols[keep]] = np.argmin(distance[keep], axis=-1)
     clipped = foreground & (rgb.max(axis=-1) >= CLIPPED)
-    labels[(distance.min(axis=-1) > CHROMA_GATE) | ~foreground | clipped] = -1
     if clipped.any():
         # Each clipped pixel takes the label of the nearest labelled pixel (a Voronoi labelling).
         _, nearest = cv2.distanceTransformWithLabels((labels < 0).astype(np.uint8), cv2.DIST_L2, 5,
@@ -280,10 +305,11 @@ def _segments(cells: np.ndarray, model: Pose, smallest: float) -> list[np.ndarra
 
 
 def _classify(cells: np.ndarray, grid: PlaneGrid, group: _Group, camera: np.ndarray, surface_z: float,
-              colour: np.ndarray | None) -> tuple[Pose, np.ndarray, float, float]:
+              colour: np.ndarray | None, name: str | None = None) -> tuple[Pose, np.ndarray, float, float]:
     """The group's resting pose nearest in silhouette (and in colour, given the region's
-    chromaticity ``colour``), the object's centre (world x, y), that distance and the silhouette's
-    area (square metres on the pose's mid-height plane).
+    chromaticity ``colour``; among class ``name``'s poses where the classifier named it), the
+    object's centre (world x, y), that distance and the silhouette's area (square metres on the
+    pose's mid-height plane).
 
     The region is measured on the group's plane; seen from the camera centre, the same region on
     another horizontal plane is scaled about the camera's foot point by the ratio of the planes'
@@ -295,11 +321,13 @@ def _classify(cells: np.ndarray, grid: PlaneGrid, group: _Group, camera: np.ndar
         along = (cells - centre) @ axis
         centre = centre + axis * (along.min() + along.max()) / 2.0  # midpoint of the visible extent
     xy = grid.to_world(centre[0:1], centre[1:2])[0]
-    best = (np.inf, group.poses[0], xy, area)
-    prototypes = {c.name: c.chromaticity for c in group.classes}
+    poses = [p for p in group.poses if name is None or p.name == name]
+    best = (np.inf, poses[0], xy, area)
+    colour_cost = ({c.name: COLOUR_WEIGHT * float(colour_distance(colour, c.chromaticity)) for c in group.classes}
+                   if colour is not None else {})
     by_shape = len({p.name for p in group.poses}) > 1 and not group.elongated
     world = grid.to_world(cells[:, 0], cells[:, 1])
-    for pose in group.poses:
+    for pose in poses:
         scale = (camera[2] - surface_z - pose.plane_height) / (camera[2] - grid.z0)
         if by_shape:
             # Which yaw's silhouette overlaps the region most, both centred on their centroids.
@@ -313,8 +341,7 @@ def _classify(cells: np.ndarray, grid: PlaneGrid, group: _Group, camera: np.ndar
                         + abs(np.log(scale * width * CELL_M / pose.width))
                         + FILL_WEIGHT * abs(fill - pose.fill))
             centre = camera[:2] + scale * (xy - camera[:2]) - pose.bias
-        if colour is not None:
-            distance += COLOUR_WEIGHT * float(colour_distance(colour, prototypes[pose.name]))
+        distance += colour_cost.get(pose.name, 0.0)
         if distance < best[0]:
             best = (distance, pose, centre, scale**2 * area * CELL_M**2)
     distance, pose, xy, area_m2 = best

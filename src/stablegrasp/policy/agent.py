@@ -44,7 +44,7 @@ from stablegrasp.policy.selection import (
     occupied_cells,
 )
 from stablegrasp.primitive import Primitive
-from stablegrasp.storage import atomic_torch_save
+from stablegrasp.storage import atomic_torch_save, read_torch
 
 # 2: the state knows its unknown cells (a third input channel, 0.4.0); files of format 1 hold
 # networks of two input channels that no longer match the state.
@@ -213,12 +213,7 @@ class Agent:
 
 
 def read_weights(path: Path) -> dict[str, Any]:
-    if not path.is_file():
-        raise UserError(f"weights file not found: {path}")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many kinds for a damaged file
-        raise UserError(f"{path}: not a readable weights file ({type(exc).__name__})") from None
+    data = read_torch(path, "weights")
     if isinstance(data, dict) and data.get("format") == "stablegrasp-weights-1":
         raise UserError(f"{path}: weights from before 0.4.0, whose state read unseen cells as bare table; "
                         "they do not fit this version's networks: train again")

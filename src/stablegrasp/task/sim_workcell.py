@@ -20,6 +20,7 @@ import numpy as np
 
 from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import SurfaceBounds
+from stablegrasp.perception.classifier import shipped as shipped_classifier
 from stablegrasp.perception.detect import Detection, perceive, side_image_size
 from stablegrasp.planning.motion import plan_joint_path
 from stablegrasp.planning.validity import CollisionChecker
@@ -64,19 +65,24 @@ class SideView:
     the calibration at that size, the empty cell's reference image, the palette and resting poses.
 
     Build it on a cell with no objects loaded and the arm at home (the reference image is taken then).
+    ``learned``: name classes with the set's shipped classifier where the package has one
+    (:mod:`stablegrasp.perception.classifier`); otherwise, and with ``learned=False``, colour and
+    silhouette name them.
     """
 
-    def __init__(self, sim: SimCell) -> None:
+    def __init__(self, sim: SimCell, *, learned: bool = True) -> None:
         self.models = object_models(sim.cfg)
         self.size = side_image_size(self.models)
         self.intrinsics, self.world_T_camera = side_intrinsics(*self.size), sim.side_camera[1]
         self.background = sim.render_side(*self.size)
         self.colours = VPG_COLOURS if sim.cfg.name == "blocks" else None  # blocks wear palette colours
         self.resting = "built" if ORIENTATION[sim.cfg.name] == "built" else "stable"  # others land on any face
+        self.classifier = shipped_classifier(sim.cfg.name) if learned else None
 
     def perceive(self, sim: SimCell) -> list[Detection]:
         return perceive(sim.render_side(*self.size), self.intrinsics, self.world_T_camera, self.models,
-                        sim.surface_z, self.background, self.colours, resting=self.resting)
+                        sim.surface_z, self.background, self.colours, resting=self.resting,
+                        classifier=self.classifier)
 
 
 class SimWorkcell:

@@ -1,0 +1,113 @@
+"""`stablegrasp train-perception`: the learned classifier of side-camera perception, from simulator renders.
+
+Each scene (seeds from ``PERCEPTION_SEED_BASE``, used by nothing else: evaluation and
+``bench perception`` use 0, 1, ..., perception's development 1000-1099, RL training 1,000,000 and up)
+is loaded, settled and rendered by the side camera; colour and silhouette find the instances
+(:func:`stablegrasp.perception.detect.perceive`), each is matched to the simulated object under it as
+``bench perception`` matches, and its crop is labelled with that object's class. Unmatched instances
+are left out.
+
+``--out DIR`` receives ``perception.pt`` (the weights; copy it to ``weights/SET/`` in the package to
+ship it), ``training.json`` (the data and each epoch's held-out accuracy) and ``crops.npz`` (the
+labelled crops: where it exists, training starts from it without rendering again).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from stablegrasp.cli.checks import check_range
+from stablegrasp.errors import UserError
+from stablegrasp.storage import atomic_write, check_output, write_json
+
+PERCEPTION_SEED_BASE = 100_000
+MAX_SCENES = 100_000
+MAX_EPOCHS = 1000
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train-perception", help="train side-camera perception's classifier on simulator renders")
+    p.add_argument("--objects", required=True, help="object set name or settings YAML")
+    p.add_argument("--out", type=Path, required=True, help="folder for the weights, the training record and the crops")
+    p.add_argument("--scenes", type=int, default=500, help="rendered scenes (default 500)")
+    p.add_argument("--epochs", type=int, default=30, help="passes over the crops (default 30)")
+    p.add_argument("--seed", type=int, default=0, help="training seed (held-out scenes, initial weights)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from stablegrasp.config import load_config
+    from stablegrasp.perception.classifier import fit
+
+    check_range("--scenes", args.scenes, 10, MAX_SCENES)
+    check_range("--epochs", args.epochs, 1, MAX_EPOCHS)
+    check_range("--seed", args.seed, 0, 2**31 - 1)
+    check_output(args.out, "--out", folder=True)
+    cfg = load_config(args.objects, args.set)
+    crops = args.out / "crops.npz"
+    if crops.exists():
+        data = _read_crops(crops, cfg.name)
+    else:
+        data = render_crops(cfg, args.scenes)
+        atomic_write(crops, lambda f: np.savez_compressed(f, **data))  # type: ignore[arg-type]
+    classes = [str(c) for c in data["classes"]]
+    counts = np.bincount(data["labels"], minlength=len(classes))
+    print(f"{len(data['labels'])} crops from {len(np.unique(data['scenes']))} scenes: "
+          + ", ".join(f"{c} {n}" for c, n in zip(classes, counts)))
+
+    def progress(epoch: int, loss: float, accuracy: float) -> None:
+        print(f"epoch {epoch:3d}/{args.epochs}  loss {loss:.3f}  held-out accuracy {accuracy:.3f}", flush=True)
+
+    classifier = fit(data["crops"], data["labels"], data["scenes"], classes, object_set=cfg.name,
+                     side_m=float(data["side_m"]), epochs=args.epochs, seed=args.seed, progress=progress)
+    classifier.info["scene_seeds"] = [int(data["scenes"].min()), int(data["scenes"].max())]
+    classifier.info["class_counts"] = dict(zip(classes, counts.tolist()))
+    classifier.save(args.out / "perception.pt")
+    write_json(args.out / "training.json", {"objects": cfg.name, **classifier.info})
+    print(f"weights: {args.out / 'perception.pt'}")
+    return 0
+
+
+def render_crops(cfg, scenes: int) -> dict[str, np.ndarray]:
+    """Labelled crops of ``scenes`` rendered scenes: crops (N, 4, S, S) uint8, labels (N,) class
+    indices into ``classes``, scenes (N,) each crop's scene seed, and the crop side ``side_m``."""
+    from tqdm import tqdm
+
+    from stablegrasp.cli.bench_perception import MATCH_GATE_M
+    from stablegrasp.perception.detect import crop_side_m
+    from stablegrasp.perception.tracking import match
+    from stablegrasp.task.sim_workcell import SideView
+    from stablegrasp.world.scenes import make_scene
+    from stablegrasp.world.sim import SimCell
+
+    cell = SimCell(cfg, render_side=True)
+    view = SideView(cell, learned=False)  # the empty cell, arm at home; colour and silhouette only
+    classes = sorted({m.class_name for m in view.models})
+    crops, labels, seeds = [], [], []
+    for seed in tqdm(range(PERCEPTION_SEED_BASE, PERCEPTION_SEED_BASE + scenes), unit="scene"):
+        cell.load_scene(make_scene(cfg, seed))
+        detections = view.perceive(cell)
+        truth = cell.objects()
+        pairs = match(np.array([t.pose[:2, 3] for t in truth]).reshape(-1, 2),
+                      np.array([d.center_xy for d in detections]).reshape(-1, 2), MATCH_GATE_M)
+        for i, j in pairs:
+            crops.append(detections[j].crop)
+            labels.append(classes.index(truth[i].class_name))
+            seeds.append(seed)
+    return {"crops": np.array(crops, np.uint8), "labels": np.array(labels, np.int64),
+            "scenes": np.array(seeds, np.int64), "classes": np.array(classes),
+            "side_m": np.array(crop_side_m(view.models, view.world_T_camera, cell.surface_z, view.resting)), "objects": np.array(cfg.name)}
+
+
+def _read_crops(path: Path, objects: str) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            data = {k: f[k] for k in ("crops", "labels", "scenes", "classes", "side_m", "objects")}
+    except Exception as exc:  # numpy raises many kinds for a damaged or foreign file
+        raise UserError(f"{path}: not a crops file of train-perception ({type(exc).__name__})") from None
+    if str(data["objects"]) != objects:
+        raise UserError(f"{path}: crops of {data['objects']}, not {objects}")
+    return data
