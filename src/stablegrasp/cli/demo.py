@@ -16,11 +16,15 @@ import argparse
 import time
 from dataclasses import asdict
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from stablegrasp.cli.checks import check_range, check_seed
 from stablegrasp.errors import UserError
+
+if TYPE_CHECKING:  # the settings module loads only when the command runs
+    from stablegrasp.config import ObjectSetConfig
 
 MAX_TARGETS = 100  # more than any scene holds
 
@@ -58,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     torch.set_num_threads(2)
     cfg = load_config(args.objects, args.set)
+    _check_target(args.target, cfg)
     weights = resolve_policy(args.policy, cfg.name, args.method)
     agent = Agent.load(weights, cfg)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -125,6 +130,17 @@ def _summary(args: argparse.Namespace, cfg, agent, scene, cell, reports, checks:
         "settings": {"policy": str(weights), "target": args.target, "config": config_to_dict(cfg)},
         "version": __version__,
     }
+
+
+def _check_target(target: str | None, cfg: ObjectSetConfig) -> None:
+    """``--target``: a perception id (a number) or one of the set's classes, checked before the work."""
+    from stablegrasp.world.scenes import object_models
+
+    if target is None or target.isdigit():
+        return
+    classes = sorted({m.class_name for m in object_models(cfg)})
+    if target not in classes:
+        raise UserError(f"--target {target}: {cfg.name} has no class {target!r} (its classes: {', '.join(classes)})")
 
 
 def _check_targets(reports, at_start, remaining: set[int]) -> list[dict]:

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -101,6 +102,17 @@ class _Group:
         return all(p.elongated for p in self.poses)
 
 
+class _Instance(NamedTuple):
+    """One object found in a colour group's mask: its top-down cells (col, row) on ``grid``, its
+    image pixels (rows, cols) and the classifier's crop of it."""
+
+    group: _Group
+    grid: PlaneGrid
+    cells: np.ndarray
+    pixels: tuple[np.ndarray, np.ndarray]
+    crop: np.ndarray
+
+
 def side_image_size(object_set: Sequence[ObjectModel]) -> tuple[int, int]:
     """Side image (width, height) at which to perceive this set: larger when a class is small."""
     smallest = min(float(np.ptp(np.concatenate([p.vertices for p in m.collision]), axis=0).max()) for m in object_set)
@@ -134,7 +146,7 @@ def perceive(
     groups = _groups(_class_models(object_set, camera, surface_z, resting), colours)
     labels = _colour_labels(rgb, background, groups)
     side_m = classifier.side_m if classifier else crop_side_m(object_set, world_T_camera, surface_z, resting)
-    instances = []  # (group, grid, cells, image pixels, crop)
+    instances: list[_Instance] = []
     for g, group in enumerate(groups):
         grid = PlaneGrid((0.0, 0.0), REGION_M, CELL_M, surface_z + group.plane_height)
         image_from_grid = grid.image_from_grid(intrinsics, world_T_camera)
@@ -150,16 +162,16 @@ def perceive(
             pixels = _image_pixels(cells, grid, image_from_grid, mask)
             centre = grid.to_world(*cells.mean(axis=0))
             crop = instance_crop(rgb, pixels, intrinsics, world_T_camera, grid.z0, centre, side_m)
-            instances.append((group, grid, cells, pixels, crop))
+            instances.append(_Instance(group, grid, cells, pixels, crop))
     named: list[str | None] = [None] * len(instances)
     if classifier is not None:
-        named = list(classifier.predict(np.array([i[4] for i in instances]).reshape(-1, 4, CROP_PX, CROP_PX),
-                                        [{p.name for p in i[0].poses} for i in instances]))
+        named = list(classifier.predict(np.array([i.crop for i in instances]).reshape(-1, 4, CROP_PX, CROP_PX),
+                                        [{p.name for p in i.group.poses} for i in instances]))
     found = []
-    for (group, grid, cells, pixels, crop), name in zip(instances, named):
-        colour = _region_colour(rgb, pixels) if len(group.classes) > 1 and name is None else None
-        pose, xy, distance, area = _classify(cells, grid, group, camera, surface_z, colour, name)
-        found.append((pose, xy, len(pixels[0]), area, distance, crop))
+    for i, name in zip(instances, named):
+        colour = _region_colour(rgb, i.pixels) if len(i.group.classes) > 1 and name is None else None
+        pose, xy, distance, area = _classify(i.cells, i.grid, i.group, camera, surface_z, colour, name)
+        found.append((pose, xy, len(i.pixels[0]), area, distance, i.crop))
     found.sort(key=lambda f: (round(float(f[1][0]), 3), float(f[1][1])))
     return [
         Detection(i, pose.name, (float(xy[0]), float(xy[1])), pixels, area, distance, crop)
