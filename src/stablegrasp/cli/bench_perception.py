@@ -6,7 +6,9 @@ the set's models (and its shipped classifier, unless ``--classes-by shape``). De
 ``MATCH_GATE_M``); the figures are the centre error of matched objects (median, 95th percentile), the
 identification accuracy (true objects matched to a detection of the right class / all true objects),
 the classification accuracy (matched objects whose detection names their class / matched objects),
-missed objects (true objects without a detection) and spurious detections.
+missed objects (true objects without a detection) and spurious detections. Time per image is
+perception's alone, on one thread (``perceive_ms_median``); the simulator's rendering of the image
+is reported beside it (``render_ms_median``), as a real camera delivers the image instead.
 
 Perception was developed on scene seeds 1000-1099; any other range, such as the default from 0, keeps the benchmark
 on scenes it never saw (a range overlapping them prints a warning).
@@ -27,6 +29,8 @@ DEVELOPMENT_SEEDS = range(1000, 1100)
 
 
 def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
+    import torch
+
     from stablegrasp.config import config_to_dict, load_config
     from stablegrasp.perception.tracking import match
     from stablegrasp.task.sim_workcell import SideView
@@ -41,13 +45,18 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
     cell = SimCell(cfg, render_side=True)
     view = SideView(cell, learned=args.classes_by == "learned")  # the empty cell, arm at home
 
+    torch.set_num_threads(1)  # the goal is per image on one core
     errors_mm: list[float] = []
     times_ms: list[float] = []
+    render_ms: list[float] = []  # the simulator's, not perception's: a real camera delivers the image
     objects = identified = missed = spurious = 0
     for seed in seeds:
         cell.load_scene(make_scene(cfg, seed))
         start = time.perf_counter()
-        detections = view.perceive(cell)
+        rgb = view.render(cell)
+        render_ms.append(1e3 * (time.perf_counter() - start))
+        start = time.perf_counter()
+        detections = view.detect(rgb, cell.surface_z)
         times_ms.append(1e3 * (time.perf_counter() - start))
         truth = cell.objects()
         pairs = match(np.array([t.pose[:2, 3] for t in truth]).reshape(-1, 2),
@@ -72,6 +81,7 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
         "missed_fraction": missed / objects if objects else None,
         "spurious_detections": spurious,
         "perceive_ms_median": statistics.median(times_ms),
+        "render_ms_median": statistics.median(render_ms),
         "match_gate_m": MATCH_GATE_M,
         "image_size": list(view.size),
         "resting": view.resting,

@@ -99,9 +99,12 @@ class Classifier:
         """The likeliest class of each crop (N, 4, CROP_PX, CROP_PX) among its ``allowed`` names."""
         if len(crops) == 0:
             return []
-        self.net.eval()
-        with torch.no_grad():
-            scores = self.net(torch.from_numpy(np.ascontiguousarray(crops))).numpy()
+        # Channels-last runs the small convolutions about three times as fast on a CPU (documented
+        # for Module.to; torch's type stubs lack the argument).
+        self.net.eval().to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+        with torch.inference_mode():
+            x = torch.from_numpy(np.ascontiguousarray(crops)).contiguous(memory_format=torch.channels_last)
+            scores = self.net(x).numpy()
         names = np.array(self.classes)
         keep = np.array([[name in a for name in self.classes] for a in allowed])
         return [str(n) for n in names[np.argmax(np.where(keep, scores, -np.inf), axis=1)]]

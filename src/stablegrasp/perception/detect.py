@@ -151,15 +151,8 @@ def perceive(
         grid = PlaneGrid((0.0, 0.0), REGION_M, CELL_M, surface_z + group.plane_height)
         image_from_grid = grid.image_from_grid(intrinsics, world_T_camera)
         mask = (labels == g).astype(np.uint8)
-        top = cv2.warpPerspective(mask, image_from_grid, (grid.cells, grid.cells),
-                                  flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP)
-        # Closing bridges gaps within one object (a spring's coils, shading along a rod), up to a
-        # fraction of the group's narrowest silhouette.
-        close = max(3, int(CLOSE_FRACTION * min(p.width for p in group.poses) / CELL_M) | 1)
-        top = cv2.morphologyEx(top, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close, close)))
-        top = cv2.morphologyEx(top, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3)))
-        for cells in _instances(top, group):
-            pixels = _image_pixels(cells, grid, image_from_grid, mask)
+        objects = _instances(*_top_down(mask, grid, image_from_grid, group), group)
+        for cells, pixels in zip(objects, _image_pixels(objects, grid, image_from_grid, mask)):
             centre = grid.to_world(*cells.mean(axis=0))
             crop = instance_crop(rgb, pixels, intrinsics, world_T_camera, grid.z0, centre, side_m)
             instances.append(_Instance(group, grid, cells, pixels, crop))
@@ -202,6 +195,8 @@ def _class_models(object_set: Sequence[ObjectModel], camera: np.ndarray, surface
 def _lab(rgb: np.ndarray) -> np.ndarray:
     """CIE Lab of RGB values in 0..1 (any shape ending in 3): L in 0..100, a and b signed."""
     rgb = np.asarray(rgb, np.float32)
+    if rgb.size == 0:
+        return rgb
     return cv2.cvtColor(rgb.reshape(-1, 1, 3), cv2.COLOR_RGB2LAB).reshape(rgb.shape)
 
 
@@ -231,8 +226,13 @@ def _groups(classes: list[ClassModel], colours: np.ndarray | None) -> list[_Grou
 
 def _colour_labels(rgb: np.ndarray, background: np.ndarray, groups: list[_Group]) -> np.ndarray:
     """Per pixel: index of its colour group, or -1 (background or no object colour)."""
-    foreground = (np.linalg.norm(_lab(rgb / 255.0) - _lab(background / 255.0), axis=-1) > FOREGROUND_DELTA)
-    foreground = cv2.morphologyEx(foreground.astype(np.uint8), cv2.MORPH_OPEN, np.ones((2, 2), np.uint8)).astype(bool)
+    # Lab only where the pixel differs from the reference at all: an unchanged pixel is background,
+    # and the conversion of the whole image costs more than the rest of this stage.
+    changed = np.nonzero((rgb != background).any(axis=-1))
+    foreground = np.zeros(rgb.shape[:2], np.uint8)
+    foreground[changed] = np.linalg.norm(_lab(rgb[changed] / 255.0) - _lab(background[changed] / 255.0),
+                                         axis=-1) > FOREGROUND_DELTA
+    foreground = cv2.morphologyEx(foreground, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8)).astype(bool)
     rows, cols = np.nonzero(foreground)  # colours of the foreground only: a small part of the image
     values = rgb[rows, cols]
     chroma = chromaticity(values)
@@ -245,9 +245,8 @@ def _colour_labels(rgb: np.ndarray, background: np.ndarray, groups: list[_Group]
     clipped = foreground & (rgb.max(axis=-1) >= CLIPPED)
     if clipped.any():
         # Each clipped pixel takes the label of the nearest labelled pixel (a Voronoi labelling).
-        _, nearest = cv2.distanceTransformWithLabels((labels < 0).astype(np.uint8), cv2.DIST_L2, 5,
-                                                     labelType=cv2.DIST_LABEL_PIXEL)
-        reach, _ = cv2.distanceTransformWithLabels((labels < 0).astype(np.uint8), cv2.DIST_L2, 5)
+        reach, nearest = cv2.distanceTransformWithLabels((labels < 0).astype(np.uint8), cv2.DIST_L2, 5,
+                                                         labelType=cv2.DIST_LABEL_PIXEL)
         seeds = np.zeros(nearest.max() + 1, labels.dtype) - 1
         seeds[nearest[labels >= 0]] = labels[labels >= 0]
         fill = clipped & (reach <= CLIPPED_REACH_PX)
@@ -255,8 +254,35 @@ def _colour_labels(rgb: np.ndarray, background: np.ndarray, groups: list[_Group]
     return labels
 
 
-def _instances(top: np.ndarray, group: _Group) -> list[np.ndarray]:
-    """Cell coordinates (N, 2) as (col, row) of each object in a group's top-down mask."""
+def _top_down(mask: np.ndarray, grid: PlaneGrid, image_from_grid: np.ndarray,
+              group: _Group) -> tuple[np.ndarray, np.ndarray]:
+    """A group's image mask on its top-down grid, gaps closed and specks opened: the window of the
+    grid that can hold it (the whole grid costs ten times as much), and the window's corner cell
+    (col, row)."""
+    # Closing bridges gaps within one object (a spring's coils, shading along a rod), up to a
+    # fraction of the group's narrowest silhouette.
+    close = max(3, int(CLOSE_FRACTION * min(p.width for p in group.poses) / CELL_M) | 1)
+    x, y, w, h = cv2.boundingRect(mask)
+    corners = np.array([[x - 1, x + w, x - 1, x + w], [y - 1, y - 1, y + h, y + h], [1.0, 1.0, 1.0, 1.0]])
+    cells = np.linalg.inv(image_from_grid) @ corners
+    cells = cells[:2] / cells[2]
+    # The margin keeps the morphology's reach inside the window, so the result is the whole grid's.
+    low = np.clip(np.floor(cells.min(axis=1)).astype(int) - close - 4, 0, grid.cells)
+    high = np.clip(np.ceil(cells.max(axis=1)).astype(int) + close + 4, 0, grid.cells)
+    if w == 0 or (high <= low).any():
+        return np.zeros((0, 0), np.uint8), low
+    shift = np.array([[1.0, 0.0, low[0]], [0.0, 1.0, low[1]], [0.0, 0.0, 1.0]])
+    top = cv2.warpPerspective(mask, image_from_grid @ shift, tuple(int(n) for n in high - low),
+                              flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP)
+    top = cv2.morphologyEx(top, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close, close)))
+    return cv2.morphologyEx(top, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))), low
+
+
+def _instances(top: np.ndarray, corner: np.ndarray, group: _Group) -> list[np.ndarray]:
+    """Cell coordinates (N, 2) as (col, row) of each object in a group's top-down mask, a window of
+    the grid whose corner cell is ``corner`` (col, row)."""
+    if top.size == 0:
+        return []
     smallest = min(p.area for p in group.poses) / CELL_M**2
     typical = group.typical_area / CELL_M**2
     count, labels, stats, _ = cv2.connectedComponentsWithStats(top, connectivity=8)
@@ -265,7 +291,7 @@ def _instances(top: np.ndarray, group: _Group) -> list[np.ndarray]:
         if stats[k, cv2.CC_STAT_AREA] < MIN_FRACTION * smallest:
             continue
         rows, cols = np.nonzero(labels == k)
-        regions.append(np.stack([cols, rows], axis=1).astype(np.float32))
+        regions.append(np.stack([cols + corner[0], rows + corner[1]], axis=1).astype(np.float32))
     if group.one_object:
         return [np.concatenate(regions)] if regions else []
     objects = []
@@ -339,13 +365,14 @@ def _classify(cells: np.ndarray, grid: PlaneGrid, group: _Group, camera: np.ndar
                    if colour is not None else {})
     by_shape = len({p.name for p in group.poses}) > 1 and not group.elongated
     world = grid.to_world(cells[:, 0], cells[:, 1])
-    for pose in poses:
-        scale = (camera[2] - surface_z - pose.plane_height) / (camera[2] - grid.z0)
+    scales = np.array([(camera[2] - surface_z - p.plane_height) / (camera[2] - grid.z0) for p in poses])
+    if by_shape:
+        # Which yaw's silhouette overlaps the region most, both centred on their centroids.
+        seen = (world - world.mean(axis=0))[None] * scales[:, None, None] / CELL_M
+        overlaps, yaws = _best_overlaps(np.round(seen).astype(np.int64), poses)
+    for j, (pose, scale) in enumerate(zip(poses, scales)):
         if by_shape:
-            # Which yaw's silhouette overlaps the region most, both centred on their centroids.
-            seen = (world - world.mean(axis=0)) * scale / CELL_M
-            overlap, k = _best_overlap(np.round(seen).astype(np.int32), pose)
-            distance = 1.0 - overlap
+            distance, k = 1.0 - overlaps[j], yaws[j]
             centre = camera[:2] + scale * (xy - camera[:2]) + pose.offsets[k]
         else:
             distance = (abs(np.log(scale**2 * area * CELL_M**2 / pose.area))
@@ -360,36 +387,43 @@ def _classify(cells: np.ndarray, grid: PlaneGrid, group: _Group, camera: np.ndar
     return pose, xy, float(distance), float(area_m2)
 
 
-def _best_overlap(region: np.ndarray, pose: Pose) -> tuple[float, int]:
-    """Largest intersection over union of a region's cells (K, 2) and any of the pose's yaw
-    silhouettes, all relative to their centroids; and that yaw's index."""
-    low = region.min(axis=0)
-    occupied = np.zeros(tuple(region.max(axis=0) - low + 1)[::-1], bool)
-    occupied[region[:, 1] - low[1], region[:, 0] - low[0]] = True
-    count = int(occupied.sum())
-    cells = pose.templates - low
-    inside = (cells[:, 0] >= 0) & (cells[:, 1] >= 0) & (cells[:, 0] < occupied.shape[1]) & (cells[:, 1] < occupied.shape[0])
-    hits = np.zeros(len(cells), np.int64)
-    hits[inside] = occupied[cells[inside, 1], cells[inside, 0]]
-    sizes = pose.template_sizes
-    common = np.add.reduceat(hits, np.r_[0, np.cumsum(sizes)[:-1]]) * (pose.template_areas / np.maximum(sizes, 1))
-    iou = common / (count + pose.template_areas - common)
-    k = int(np.argmax(iou))
-    return float(iou[k]), k
+def _best_overlaps(regions: np.ndarray, poses: Sequence[Pose]) -> tuple[np.ndarray, np.ndarray]:
+    """Per pose, the largest intersection over union of a region's cells and any of the pose's yaw
+    silhouettes, all relative to their centroids, and that yaw's index: ``regions`` (P, K, 2) holds
+    the region's cells (col, row) as seen on each pose's plane."""
+    templates = np.concatenate([p.templates for p in poses])
+    reach = int(max(np.abs(regions).max(), np.abs(templates).max()))
+    occupied = np.zeros((len(poses), 2 * reach + 1, 2 * reach + 1), bool)  # pose, row, col
+    occupied[np.arange(len(poses))[:, None], regions[..., 1] + reach, regions[..., 0] + reach] = True
+    count = occupied.sum(axis=(1, 2))
+    of_pose = np.repeat(np.arange(len(poses)), [len(p.templates) for p in poses])
+    sizes = np.concatenate([p.template_sizes for p in poses])
+    common = np.bincount(np.repeat(np.arange(len(sizes)), sizes), minlength=len(sizes),
+                         weights=occupied[of_pose, templates[:, 1] + reach, templates[:, 0] + reach])
+    areas = np.concatenate([p.template_areas for p in poses])
+    common = common * (areas / np.maximum(sizes, 1))
+    yaws_per_pose = [len(p.template_sizes) for p in poses]
+    iou = common / (np.repeat(count, yaws_per_pose) + areas - common)
+    starts = np.r_[0, np.cumsum(yaws_per_pose)]
+    yaws = np.array([int(np.argmax(iou[a:b])) for a, b in zip(starts[:-1], starts[1:])])
+    return iou[starts[:-1] + yaws], yaws
 
 
-def _image_pixels(cells: np.ndarray, grid: PlaneGrid, image_from_grid: np.ndarray,
-                  mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(rows, cols) of the image pixels of the group's mask that fall on these top-down cells."""
+def _image_pixels(objects: list[np.ndarray], grid: PlaneGrid, image_from_grid: np.ndarray,
+                  mask: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per object (its top-down cells, which no other object's share): (rows, cols) of the image
+    pixels of the group's mask that fall on its cells."""
     v, u = np.nonzero(mask)
     grid_from_image = np.linalg.inv(image_from_grid)
     p = grid_from_image @ np.stack([u + 0.0, v + 0.0, np.ones(len(u))])
     col, row = np.floor(p[0] / p[2]).astype(int), np.floor(p[1] / p[2]).astype(int)
-    occupied = np.zeros((grid.cells, grid.cells), bool)
-    occupied[cells[:, 1].astype(int), cells[:, 0].astype(int)] = True
+    owner = np.full((grid.cells, grid.cells), -1)
+    for k, cells in enumerate(objects):
+        owner[cells[:, 1].astype(int), cells[:, 0].astype(int)] = k
     ok = (col >= 0) & (col < grid.cells) & (row >= 0) & (row < grid.cells)
-    ok[ok] = occupied[row[ok], col[ok]]
-    return v[ok], u[ok]
+    of = np.full(len(u), -1)
+    of[ok] = owner[row[ok], col[ok]]
+    return [(v[of == k], u[of == k]) for k in range(len(objects))]
 
 
 def _region_colour(rgb: np.ndarray, pixels: tuple[np.ndarray, np.ndarray]) -> np.ndarray | None:

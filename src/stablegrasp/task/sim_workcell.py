@@ -80,9 +80,16 @@ class SideView:
         self.classifier = shipped_classifier(sim.cfg.name) if learned else None
 
     def perceive(self, sim: SimCell) -> list[Detection]:
-        return perceive(sim.render_side(*self.size), self.intrinsics, self.world_T_camera, self.models,
-                        sim.surface_z, self.background, self.colours, resting=self.resting,
-                        classifier=self.classifier)
+        return self.detect(self.render(sim), sim.surface_z)
+
+    def render(self, sim: SimCell) -> np.ndarray:
+        """The side camera's image of the cell now, at the size perception asks for."""
+        return sim.render_side(*self.size)
+
+    def detect(self, rgb: np.ndarray, surface_z: float) -> list[Detection]:
+        """Perception alone, on an image :meth:`render` took."""
+        return perceive(rgb, self.intrinsics, self.world_T_camera, self.models, surface_z, self.background,
+                        self.colours, resting=self.resting, classifier=self.classifier)
 
 
 class SimWorkcell:
