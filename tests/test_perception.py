@@ -168,3 +168,16 @@ def test_tracker_keeps_an_id_when_perception_renames_the_class():
     third = tracker.update([Detection(0, "spring", (0.01, 0.0), 100, 1e-3, 0.0),
                             Detection(1, "cap", (0.03, 0.0), 100, 1e-3, 0.0)])
     assert third[1].id == cap.id and third[0].id != cap.id
+
+
+def test_bench_perception_times_perception_apart_from_rendering(tmp_path):
+    import json
+
+    from stablegrasp.cli.main import main
+
+    out = tmp_path / "perception.json"
+    assert main(["bench", "perception", "--objects", "suspension", "--scenes", "1", "--json", str(out)]) == 0
+    figures = json.loads(out.read_text())
+    assert figures["scenes"] == 1 and figures["true_objects"] > 0 and figures["classes_by"] == "colour and silhouette"
+    assert figures["render_ms_median"] > 0 and 0 < figures["perceive_cpu_ms_median"]
+    assert figures["identification_accuracy"] > 0.5

@@ -7,8 +7,9 @@ the set's models (and its shipped classifier, unless ``--classes-by shape``). De
 identification accuracy (true objects matched to a detection of the right class / all true objects),
 the classification accuracy (matched objects whose detection names their class / matched objects),
 missed objects (true objects without a detection) and spurious detections. Time per image is
-perception's alone, on one thread (``perceive_ms_median``); the simulator's rendering of the image
-is reported beside it (``render_ms_median``), as a real camera delivers the image instead.
+perception's alone, on one thread (``perceive_ms_median`` wall, ``perceive_cpu_ms_median`` CPU);
+the simulator's rendering is reported beside it (``render_ms_median``), since a real camera
+delivers the image instead.
 
 Perception was developed on scene seeds 1000-1099; any other range, such as the default from 0, keeps the benchmark
 on scenes it never saw (a range overlapping them prints a warning).
@@ -48,6 +49,7 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
     torch.set_num_threads(1)  # the goal is per image on one core
     errors_mm: list[float] = []
     times_ms: list[float] = []
+    cpu_ms: list[float] = []  # what the wall time is when nothing else shares the core
     render_ms: list[float] = []  # the simulator's, not perception's: a real camera delivers the image
     objects = identified = missed = spurious = 0
     for seed in seeds:
@@ -55,9 +57,10 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
         start = time.perf_counter()
         rgb = view.render(cell)
         render_ms.append(1e3 * (time.perf_counter() - start))
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         detections = view.detect(rgb, cell.surface_z)
         times_ms.append(1e3 * (time.perf_counter() - start))
+        cpu_ms.append(1e3 * (time.process_time() - cpu))
         truth = cell.objects()
         pairs = match(np.array([t.pose[:2, 3] for t in truth]).reshape(-1, 2),
                       np.array([d.center_xy for d in detections]).reshape(-1, 2), MATCH_GATE_M)
@@ -81,6 +84,7 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
         "missed_fraction": missed / objects if objects else None,
         "spurious_detections": spurious,
         "perceive_ms_median": statistics.median(times_ms),
+        "perceive_cpu_ms_median": statistics.median(cpu_ms),
         "render_ms_median": statistics.median(render_ms),
         "match_gate_m": MATCH_GATE_M,
         "image_size": list(view.size),
