@@ -12,3 +12,7 @@ scene: {layout: bin, min_objects: 20, max_objects: 24, spread_m: 0.06}
 # push_height_m: 4 mm, below the top of a tooth lying flat (7-10 mm); at 8 mm pushes passed over them
 # (`python -m stablegrasp.world.grasp_check --objects teeth`).
 primitive: {grasp_depth_m: 0.008, push_height_m: 0.004, push_length_m: 0.06}
+# phase1_steps: phase 1 for 1000 actions, not until the last 50 grasps held 85%: grasp success
+# 43.7% -> 45.6% (seed 0) and 29.1% -> 42.5% (seed 1), target success 86.0 -> 91.0% and 78.0 -> 87.5%
+# (docs/diagnosis.md, "0.7.0"); ycb and blocks keep the rule, level or lower at both seeds.
+learning: {phase1_steps: 1000}
