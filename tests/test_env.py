@@ -130,6 +130,27 @@ def test_reset_centres_the_heightmap_on_the_target(cfg):
     assert info["target_id"] == 0 and info["entropy"] > 0
 
 
+def test_a_centre_error_keeps_the_box_off_the_target_by_one_offset_an_episode(cfg):
+    env = GraspEnv(cfg, reward=make_reward(Method("ours"), cfg.reward), phase="clutter", sim=FakeCell(cfg),
+                   scenes=fake_scene, centre_error_m=0.003)
+    offsets = []
+    for seed in (1, 2, 1):
+        env.reset(seed=seed)
+        first = np.array(env.grid.center) - env.sim.xy[0]
+        assert 0 < np.linalg.norm(first) <= 3 * 0.003 * np.sqrt(2)
+        # A push that moves the target: the box follows it, off it by the same offset.
+        row, col = env.grid.world_to_pixel(*(env.sim.xy[0] - [0.012, 0.0]))
+        before = env.sim.xy[0].copy()
+        env.step((Primitive.PUSH, 0, int(row), int(col)))
+        assert np.linalg.norm(env.sim.xy[0] - before) > 0.01
+        np.testing.assert_allclose(np.array(env.grid.center) - env.sim.xy[0], first, atol=1e-12)
+        offsets.append(first)
+    assert not np.allclose(offsets[0], offsets[1]) and np.allclose(offsets[0], offsets[2])  # seeded
+    env = make_env(cfg)
+    env.reset(seed=1)
+    assert np.allclose(env.grid.center, env.sim.xy[0])  # evaluation's default: on the target
+
+
 @pytest.mark.parametrize("primitive, k, row, col", [(Primitive.GRASP, 3, 41, 37), (Primitive.PUSH, 11, 10, 70), (Primitive.GRASP, 0, 0, 79)])
 def test_action_to_pose_round_trips_through_the_heightmap_mapping(cfg, primitive, k, row, col):
     env = make_env(cfg)

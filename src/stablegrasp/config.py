@@ -179,6 +179,9 @@ class LearningConfig:
     phase1_window: int = 50
     phase1_success: float = 0.85
     phase1_steps: int | None = None
+    # Training observations centred this far off the target (standard deviation per axis, metres),
+    # as perception's centre is in the task planner's loop; evaluation keeps them on it. 0: on it.
+    centre_error_m: float = 0.0
     checkpoint_every: int = 50
 
     def validate(self) -> None:
@@ -192,6 +195,8 @@ class LearningConfig:
             raise UserError("learning.rotations must be even (grasps are symmetric under half a turn)")
         if not 0 <= self.discount < 1:
             raise UserError("learning.discount must be in [0, 1)")
+        if not 0 <= self.centre_error_m <= 0.02:
+            raise UserError(f"learning.centre_error_m must be in [0, 0.02] metres, not {self.centre_error_m}")
         if self.phase1_steps is not None and self.phase1_steps < 0:
             raise UserError(f"learning.phase1_steps must be >= 0 or null, not {self.phase1_steps}")
         for name in ("epsilon_start", "epsilon_end", "phase1_success"):

@@ -95,7 +95,8 @@ class Rollout:
         if make_env is not None:
             self.env = make_env(cfg, reward)
         else:
-            self.env = GraspEnv(cfg, reward=reward, depth_noise=named_depth_noise(settings.depth_noise))
+            self.env = GraspEnv(cfg, reward=reward, depth_noise=named_depth_noise(settings.depth_noise),
+                                centre_error_m=cfg.learning.centre_error_m)
         self._state: tuple[np.ndarray, Action] | None = None  # heightmap and chosen action, mid-episode
         self._episode, self._phase = -1, 1
 

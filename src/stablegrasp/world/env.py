@@ -2,6 +2,9 @@
 
 Observation: ``{"heightmap": (N, N) float32}``, metres above the work surface, centred on the
 target's current (x, y) (:mod:`stablegrasp.geometry.heightmap`); N = ``cfg.heightmap.pixels``.
+With ``centre_error_m`` (training), centred that far off it instead, as perception's estimate of the
+target's centre is on the real pipeline: an offset drawn once per episode (each axis normal with that
+standard deviation, cut at three), which follows the target as it moves.
 
 Action: ``(primitive, k, row, col)`` with primitive 0 = grasp, 1 = push (:class:`stablegrasp.primitive.Primitive`),
 k the rotation index of ``cfg.learning.rotations`` and (row, col) a heightmap cell of the grid the
@@ -90,6 +93,7 @@ class GraspEnv(gym.Env):
         reward: RewardFn,
         phase: str = "clutter",
         depth_noise: DepthNoise | None = None,
+        centre_error_m: float = 0.0,
         sim: Any = None,
         scenes: SceneFactory | None = None,
     ) -> None:
@@ -103,6 +107,8 @@ class GraspEnv(gym.Env):
         self.reward_fn = reward
         self.phase = phase
         self.depth_noise = depth_noise
+        self.centre_error_m = centre_error_m
+        self._centre_offset = np.zeros(2)
         self.scene_cache = None
         if sim is None and scenes is None:
             from stablegrasp.world.scene_cache import SceneCache
@@ -137,6 +143,11 @@ class GraspEnv(gym.Env):
             return None
         x, y = self.sim.object_xy(self.target_id)
         return float(x), float(y)
+
+    def _view_centre(self, target_xy: tuple[float, float]) -> tuple[float, float]:
+        """Where the observation is centred for a target at ``target_xy``: there, or off it by the
+        episode's centre error."""
+        return float(target_xy[0] + self._centre_offset[0]), float(target_xy[1] + self._centre_offset[1])
 
     def _capture(self, center_xy: tuple[float, float]) -> tuple[np.ndarray, HeightmapGrid]:
         grid = HeightmapGrid(self.cfg.heightmap, center_xy)
@@ -177,12 +188,14 @@ class GraspEnv(gym.Env):
             self.sim.load_scene(scene)
         self.scene = scene
         self._noise_rng = np.random.default_rng(None if seed is None else seed + 7_919)
+        offset = np.random.default_rng(None if seed is None else seed + 15_485_863).standard_normal(2)
+        self._centre_offset = self.centre_error_m * np.clip(offset, -3.0, 3.0)
         self.target_id = scene.target_id
         self._actions = 0
         center = self._target_xy()
         if center is None:
             raise RuntimeError(f"scene seed {seed}: the target left the cell while the scene settled")
-        self._heightmap, self._grid = self._capture(center)
+        self._heightmap, self._grid = self._capture(self._view_centre(center))
         entropy = heightmap_entropy(self._heightmap, self.cfg.entropy)
         return self._obs(), {"target_id": self.target_id, "phase": phase, "entropy": entropy, "seed": seed}
 
@@ -236,7 +249,8 @@ class GraspEnv(gym.Env):
         lost = None
         try:
             # The target is gone once held (or lost): the last view stays centred where it was.
-            self._heightmap, self._grid = self._capture(center if center is not None else self._grid.center)
+            self._heightmap, self._grid = self._capture(self._view_centre(center) if center is not None
+                                                        else self._grid.center)
         except UserError as exc:
             # The action knocked the target where the wrist camera cannot look: the episode fails.
             # The view is unknown, so the "after" state repeats the "before" one (no push reward).
