@@ -47,7 +47,7 @@ def pursue(objects: str, seed: int, policy: str, truth: bool) -> dict:
     errors_mm: list[float | None] = []
     seen_at = planner._find
     if truth:
-        planner._find = lambda _id: true_xy()  # type: ignore[method-assign]
+        planner._find = lambda _id: true_xy()
         target = dataclasses.replace(target, center_xy=true_xy())
     else:
         def tracked(target_id: int) -> tuple[float, float] | None:
@@ -55,7 +55,7 @@ def pursue(objects: str, seed: int, policy: str, truth: bool) -> dict:
             errors_mm.append(None if xy is None or now is None else round(1e3 * float(np.hypot(xy[0] - now[0], xy[1] - now[1])), 1))
             return xy
 
-        planner._find = tracked  # type: ignore[method-assign]
+        planner._find = tracked
     report = planner.pursue(target)
     return {"claimed": report.success, "placed": true_id not in {o.id for o in sim.objects()},
             "actions": report.actions, "ended": report.ended,
