@@ -31,11 +31,17 @@ def pursue(objects: str, seed: int, policy: str, truth: bool) -> dict:
     from stablegrasp.world.scenes import make_scene
     from stablegrasp.world.sim import SimCell
 
+    class Planner(TaskPlanner):
+        """The planner, looking up the target where ``locate`` says (after perception's look)."""
+
+        def _find(self, target_id: int) -> tuple[float, float] | None:
+            return locate(super()._find(target_id))
+
     cfg = load_config(objects)
     agent = Agent.load(resolve_policy(policy, cfg.name, "ours"), cfg)
     sim = SimCell(cfg, render_side=True)
     cell = SimWorkcell(sim, make_scene(cfg, seed, "clutter"))
-    planner = TaskPlanner(cell, agent, cfg, log=lambda _: None)
+    planner = Planner(cell, agent, cfg, log=lambda _: None)
     at_start = sim.objects()
     target = planner.order(planner.look(), None)[0]
     true_id = at_start[int(np.argmin([np.hypot(*(o.pose[:2, 3] - target.center_xy)) for o in at_start]))].id
@@ -45,17 +51,17 @@ def pursue(objects: str, seed: int, policy: str, truth: bool) -> dict:
         return None if now is None else (float(now.pose[0, 3]), float(now.pose[1, 3]))
 
     errors_mm: list[float | None] = []
-    seen_at = planner._find
-    if truth:
-        planner._find = lambda _id: true_xy()
-        target = dataclasses.replace(target, center_xy=true_xy())
-    else:
-        def tracked(target_id: int) -> tuple[float, float] | None:
-            xy, now = seen_at(target_id), true_xy()
-            errors_mm.append(None if xy is None or now is None else round(1e3 * float(np.hypot(xy[0] - now[0], xy[1] - now[1])), 1))
-            return xy
 
-        planner._find = tracked
+    def locate(seen: tuple[float, float] | None) -> tuple[float, float] | None:
+        now = true_xy()
+        if truth:
+            return now
+        errors_mm.append(None if seen is None or now is None else
+                         round(1e3 * float(np.hypot(seen[0] - now[0], seen[1] - now[1])), 1))
+        return seen
+
+    if truth:
+        target = dataclasses.replace(target, center_xy=true_xy() or target.center_xy)
     report = planner.pursue(target)
     return {"claimed": report.success, "placed": true_id not in {o.id for o in sim.objects()},
             "actions": report.actions, "ended": report.ended,
