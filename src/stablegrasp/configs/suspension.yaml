@@ -17,4 +17,7 @@ primitive: {grasp_depth_m: 0.03, push_height_m: 0.005}
 # phase1_steps: phase 1 for 1000 actions, not until the last 50 grasps held 85% (which ours' exploration
 # on the lone part passed after 50-103 actions): grasp success 76.6% -> 85.7% (seed 0) and 80.7% -> 86.8%
 # (seed 1); greedy curves at 1500 and 2000 actions 0.53-0.72 -> 0.77-0.90 (docs/diagnosis.md, "0.7.0").
-learning: {phase1_steps: 1000}
+# centre_error_m: training heightmaps centred off the spring by 2.5 mm a axis (standard deviation), as
+# perception's centre is (its radial error on development scenes: median 1.8 mm, 95th percentile
+# 6.7 mm): the demo's confirmed successes 11 -> 16 of 20 (README, "0.8.1").
+learning: {phase1_steps: 1000, centre_error_m: 0.0025}
