@@ -91,15 +91,14 @@ def test_blocks_by_shape_alone_on_their_resting_faces(blocks_render):
 
 
 def test_the_silhouette_match_scores_all_poses_as_one_pose_at_a_time(blocks_render):
-    from stablegrasp.perception.appearance import class_models
-    from stablegrasp.perception.detect import _best_overlaps
+    from stablegrasp.perception.appearance import best_overlaps, class_models
 
     (_, _, world_T_camera, models, surface_z, _, _), _ = blocks_render
     poses = [p for c in class_models(models, world_T_camera[:3, 3], surface_z) for p in c.poses]
     rng = np.random.default_rng(0)
     base = np.argwhere(rng.random((30, 40)) < 0.7) - [15, 20]  # a ragged region, (row, col)
     regions = np.stack([np.round(base[:, ::-1] * rng.uniform(0.8, 1.2)).astype(np.int64) for _ in poses])
-    overlaps, yaws = _best_overlaps(regions, poses)
+    overlaps, yaws = best_overlaps(regions, poses)
     for pose, region, overlap, yaw in zip(poses, regions, overlaps, yaws):
         occupied = {tuple(c) for c in region}
         starts = np.r_[0, np.cumsum(pose.template_sizes)]
@@ -114,8 +113,8 @@ def test_the_silhouette_match_scores_all_poses_as_one_pose_at_a_time(blocks_rend
 def test_top_down_masks_come_from_a_window_as_from_the_whole_grid(blocks_render):
     import cv2
 
-    from stablegrasp.perception.detect import (CELL_M, CLOSE_FRACTION, REGION_M, _class_models, _colour_labels,
-                                               _groups, _top_down)
+    from stablegrasp.perception.detect import CELL_M, CLOSE_FRACTION, REGION_M, _class_models, _colour_labels, _groups
+    from stablegrasp.perception.projection import top_down_mask
 
     (rgb, intrinsics, world_T_camera, models, surface_z, background, colours), _ = blocks_render
     groups = _groups(_class_models(models, world_T_camera[:3, 3], surface_z, "built"), colours)
@@ -129,7 +128,7 @@ def test_top_down_masks_come_from_a_window_as_from_the_whole_grid(blocks_render)
         close = max(3, int(CLOSE_FRACTION * min(p.width for p in group.poses) / CELL_M) | 1)
         whole = cv2.morphologyEx(whole, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close, close)))
         whole = cv2.morphologyEx(whole, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3)))
-        window, (col, row) = _top_down(mask, grid, image_from_grid, group)
+        window, (col, row) = top_down_mask(mask, grid, image_from_grid, close)
         placed = np.zeros_like(whole)
         placed[row:row + window.shape[0], col:col + window.shape[1]] = window
         assert whole.any() == bool(mask.any()) and np.array_equal(placed, whole)

@@ -174,3 +174,25 @@ def shape_of(cells: np.ndarray) -> tuple[float, float, float, float, np.ndarray]
     (_, _), (w, h), _ = cv2.minAreaRect(cells)
     length, width = max(w, h) + 1.0, min(w, h) + 1.0  # cell centres span one cell less than the region
     return float(len(cells)), length, width, len(cells) / (length * width), cells.mean(axis=0)
+
+
+def best_overlaps(regions: np.ndarray, poses: Sequence[Pose]) -> tuple[np.ndarray, np.ndarray]:
+    """Per pose, the largest intersection over union of a region's cells and any of the pose's yaw
+    silhouettes, all relative to their centroids, and that yaw's index: ``regions`` (P, K, 2) holds
+    the region's cells (col, row) as seen on each pose's plane."""
+    templates = np.concatenate([p.templates for p in poses])
+    reach = int(max(np.abs(regions).max(), np.abs(templates).max()))
+    occupied = np.zeros((len(poses), 2 * reach + 1, 2 * reach + 1), bool)  # pose, row, col
+    occupied[np.arange(len(poses))[:, None], regions[..., 1] + reach, regions[..., 0] + reach] = True
+    count = occupied.sum(axis=(1, 2))
+    of_pose = np.repeat(np.arange(len(poses)), [len(p.templates) for p in poses])
+    sizes = np.concatenate([p.template_sizes for p in poses])
+    common = np.bincount(np.repeat(np.arange(len(sizes)), sizes), minlength=len(sizes),
+                         weights=occupied[of_pose, templates[:, 1] + reach, templates[:, 0] + reach])
+    areas = np.concatenate([p.template_areas for p in poses])
+    common = common * (areas / np.maximum(sizes, 1))
+    yaws_per_pose = [len(p.template_sizes) for p in poses]
+    iou = common / (np.repeat(count, yaws_per_pose) + areas - common)
+    starts = np.r_[0, np.cumsum(yaws_per_pose)]
+    yaws = np.array([int(np.argmax(iou[a:b])) for a, b in zip(starts[:-1], starts[1:])])
+    return iou[starts[:-1] + yaws], yaws

@@ -36,8 +36,8 @@ import numpy as np
 
 from stablegrasp.geometry.heightmap import Intrinsics
 from stablegrasp.perception.classifier import CROP_MARGIN, CROP_PX, Classifier, instance_crop
-from stablegrasp.perception.appearance import ClassModel, Pose, chromaticity, class_models, shape_of
-from stablegrasp.perception.projection import PlaneGrid
+from stablegrasp.perception.appearance import ClassModel, Pose, best_overlaps, chromaticity, class_models, shape_of
+from stablegrasp.perception.projection import PlaneGrid, image_pixels, top_down_mask
 from stablegrasp.world.objects.model import ObjectModel
 
 FOREGROUND_DELTA = 8.0  # CIE Lab distance from the reference image
@@ -151,8 +151,11 @@ def perceive(
         grid = PlaneGrid((0.0, 0.0), REGION_M, CELL_M, surface_z + group.plane_height)
         image_from_grid = grid.image_from_grid(intrinsics, world_T_camera)
         mask = (labels == g).astype(np.uint8)
-        objects = _instances(*_top_down(mask, grid, image_from_grid, group), group)
-        for cells, pixels in zip(objects, _image_pixels(objects, grid, image_from_grid, mask)):
+        # Closing bridges gaps within one object (a spring's coils, shading along a rod), up to a
+        # fraction of the group's narrowest silhouette.
+        close = max(3, int(CLOSE_FRACTION * min(p.width for p in group.poses) / CELL_M) | 1)
+        objects = _instances(*top_down_mask(mask, grid, image_from_grid, close), group)
+        for cells, pixels in zip(objects, image_pixels(objects, grid, image_from_grid, mask)):
             centre = grid.to_world(*cells.mean(axis=0))
             crop = instance_crop(rgb, pixels, intrinsics, world_T_camera, grid.z0, centre, side_m)
             instances.append(_Instance(group, grid, cells, pixels, crop))
@@ -254,30 +257,6 @@ def _colour_labels(rgb: np.ndarray, background: np.ndarray, groups: list[_Group]
     return labels
 
 
-def _top_down(mask: np.ndarray, grid: PlaneGrid, image_from_grid: np.ndarray,
-              group: _Group) -> tuple[np.ndarray, np.ndarray]:
-    """A group's image mask on its top-down grid, gaps closed and specks opened: the window of the
-    grid that can hold it (the whole grid costs ten times as much), and the window's corner cell
-    (col, row)."""
-    # Closing bridges gaps within one object (a spring's coils, shading along a rod), up to a
-    # fraction of the group's narrowest silhouette.
-    close = max(3, int(CLOSE_FRACTION * min(p.width for p in group.poses) / CELL_M) | 1)
-    x, y, w, h = cv2.boundingRect(mask)
-    corners = np.array([[x - 1, x + w, x - 1, x + w], [y - 1, y - 1, y + h, y + h], [1.0, 1.0, 1.0, 1.0]])
-    cells = np.linalg.inv(image_from_grid) @ corners
-    cells = cells[:2] / cells[2]
-    # The margin keeps the morphology's reach inside the window, so the result is the whole grid's.
-    low = np.clip(np.floor(cells.min(axis=1)).astype(int) - close - 4, 0, grid.cells)
-    high = np.clip(np.ceil(cells.max(axis=1)).astype(int) + close + 4, 0, grid.cells)
-    if w == 0 or (high <= low).any():
-        return np.zeros((0, 0), np.uint8), low
-    shift = np.array([[1.0, 0.0, low[0]], [0.0, 1.0, low[1]], [0.0, 0.0, 1.0]])
-    top = cv2.warpPerspective(mask, image_from_grid @ shift, tuple(int(n) for n in high - low),
-                              flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP)
-    top = cv2.morphologyEx(top, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close, close)))
-    return cv2.morphologyEx(top, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))), low
-
-
 def _instances(top: np.ndarray, corner: np.ndarray, group: _Group) -> list[np.ndarray]:
     """Cell coordinates (N, 2) as (col, row) of each object in a group's top-down mask, a window of
     the grid whose corner cell is ``corner`` (col, row)."""
@@ -369,7 +348,7 @@ def _classify(cells: np.ndarray, grid: PlaneGrid, group: _Group, camera: np.ndar
     if by_shape:
         # Which yaw's silhouette overlaps the region most, both centred on their centroids.
         seen = (world - world.mean(axis=0))[None] * scales[:, None, None] / CELL_M
-        overlaps, yaws = _best_overlaps(np.round(seen).astype(np.int64), poses)
+        overlaps, yaws = best_overlaps(np.round(seen).astype(np.int64), poses)
     for j, (pose, scale) in enumerate(zip(poses, scales)):
         if by_shape:
             distance, k = 1.0 - overlaps[j], yaws[j]
@@ -385,45 +364,6 @@ def _classify(cells: np.ndarray, grid: PlaneGrid, group: _Group, camera: np.ndar
             best = (distance, pose, centre, scale**2 * area * CELL_M**2)
     distance, pose, xy, area_m2 = best
     return pose, xy, float(distance), float(area_m2)
-
-
-def _best_overlaps(regions: np.ndarray, poses: Sequence[Pose]) -> tuple[np.ndarray, np.ndarray]:
-    """Per pose, the largest intersection over union of a region's cells and any of the pose's yaw
-    silhouettes, all relative to their centroids, and that yaw's index: ``regions`` (P, K, 2) holds
-    the region's cells (col, row) as seen on each pose's plane."""
-    templates = np.concatenate([p.templates for p in poses])
-    reach = int(max(np.abs(regions).max(), np.abs(templates).max()))
-    occupied = np.zeros((len(poses), 2 * reach + 1, 2 * reach + 1), bool)  # pose, row, col
-    occupied[np.arange(len(poses))[:, None], regions[..., 1] + reach, regions[..., 0] + reach] = True
-    count = occupied.sum(axis=(1, 2))
-    of_pose = np.repeat(np.arange(len(poses)), [len(p.templates) for p in poses])
-    sizes = np.concatenate([p.template_sizes for p in poses])
-    common = np.bincount(np.repeat(np.arange(len(sizes)), sizes), minlength=len(sizes),
-                         weights=occupied[of_pose, templates[:, 1] + reach, templates[:, 0] + reach])
-    areas = np.concatenate([p.template_areas for p in poses])
-    common = common * (areas / np.maximum(sizes, 1))
-    yaws_per_pose = [len(p.template_sizes) for p in poses]
-    iou = common / (np.repeat(count, yaws_per_pose) + areas - common)
-    starts = np.r_[0, np.cumsum(yaws_per_pose)]
-    yaws = np.array([int(np.argmax(iou[a:b])) for a, b in zip(starts[:-1], starts[1:])])
-    return iou[starts[:-1] + yaws], yaws
-
-
-def _image_pixels(objects: list[np.ndarray], grid: PlaneGrid, image_from_grid: np.ndarray,
-                  mask: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Per object (its top-down cells, which no other object's share): (rows, cols) of the image
-    pixels of the group's mask that fall on its cells."""
-    v, u = np.nonzero(mask)
-    grid_from_image = np.linalg.inv(image_from_grid)
-    p = grid_from_image @ np.stack([u + 0.0, v + 0.0, np.ones(len(u))])
-    col, row = np.floor(p[0] / p[2]).astype(int), np.floor(p[1] / p[2]).astype(int)
-    owner = np.full((grid.cells, grid.cells), -1)
-    for k, cells in enumerate(objects):
-        owner[cells[:, 1].astype(int), cells[:, 0].astype(int)] = k
-    ok = (col >= 0) & (col < grid.cells) & (row >= 0) & (row < grid.cells)
-    of = np.full(len(u), -1)
-    of[ok] = owner[row[ok], col[ok]]
-    return [(v[of == k], u[of == k]) for k in range(len(objects))]
 
 
 def _region_colour(rgb: np.ndarray, pixels: tuple[np.ndarray, np.ndarray]) -> np.ndarray | None:

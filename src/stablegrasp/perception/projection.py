@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from stablegrasp.geometry.heightmap import Intrinsics
@@ -64,3 +65,45 @@ class PlaneGrid:
         """World (x, y) of (fractional) cell coordinates: (M, 2)."""
         g = self.world_from_grid()
         return np.stack([g[0, 0] * np.asarray(col) + g[0, 2], g[1, 1] * np.asarray(row) + g[1, 2]], -1)
+
+
+def top_down_mask(mask: np.ndarray, grid: PlaneGrid, image_from_grid: np.ndarray,
+                  close: int) -> tuple[np.ndarray, np.ndarray]:
+    """An image mask (H, W) uint8 on the top-down ``grid``, closed with an ellipse ``close`` cells
+    across and opened with a 3-cell one: the window of the grid that can hold it (the whole grid
+    costs ten times as much), and the window's corner cell (col, row). ``image_from_grid``:
+    :meth:`PlaneGrid.image_from_grid`."""
+    x, y, w, h = cv2.boundingRect(mask)
+    corners = np.array([[x - 1, x + w, x - 1, x + w], [y - 1, y - 1, y + h, y + h], [1.0, 1.0, 1.0, 1.0]])
+    cells = np.linalg.inv(image_from_grid) @ corners
+    if (cells[2] > 0).all():
+        cells = cells[:2] / cells[2]
+        # The margin keeps the morphology's reach inside the window, so the result is the whole grid's.
+        low = np.clip(np.floor(cells.min(axis=1)).astype(int) - close - 4, 0, grid.cells)
+        high = np.clip(np.ceil(cells.max(axis=1)).astype(int) + close + 4, 0, grid.cells)
+    else:  # a corner's ray misses the plane (a camera looking near the horizon): the whole grid
+        low, high = np.zeros(2, int), np.full(2, grid.cells)
+    if w == 0 or (high <= low).any():
+        return np.zeros((0, 0), np.uint8), low
+    shift = np.array([[1.0, 0.0, low[0]], [0.0, 1.0, low[1]], [0.0, 0.0, 1.0]])
+    top = cv2.warpPerspective(mask, image_from_grid @ shift, tuple(int(n) for n in high - low),
+                              flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP)
+    top = cv2.morphologyEx(top, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close, close)))
+    return cv2.morphologyEx(top, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))), low
+
+
+def image_pixels(objects: list[np.ndarray], grid: PlaneGrid, image_from_grid: np.ndarray,
+                  mask: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per object (its top-down cells (col, row) on ``grid``, which no other object's share): the
+    (rows, cols) of the image pixels of ``mask`` that fall on its cells."""
+    v, u = np.nonzero(mask)
+    grid_from_image = np.linalg.inv(image_from_grid)
+    p = grid_from_image @ np.stack([u + 0.0, v + 0.0, np.ones(len(u))])
+    col, row = np.floor(p[0] / p[2]).astype(int), np.floor(p[1] / p[2]).astype(int)
+    owner = np.full((grid.cells, grid.cells), -1)
+    for k, cells in enumerate(objects):
+        owner[cells[:, 1].astype(int), cells[:, 0].astype(int)] = k
+    ok = (col >= 0) & (col < grid.cells) & (row >= 0) & (row < grid.cells)
+    of = np.full(len(u), -1)
+    of[ok] = owner[row[ok], col[ok]]
+    return [(v[of == k], u[of == k]) for k in range(len(objects))]
