@@ -113,7 +113,7 @@ def test_the_silhouette_match_scores_all_poses_as_one_pose_at_a_time(blocks_rend
 def test_top_down_masks_come_from_a_window_as_from_the_whole_grid(blocks_render):
     import cv2
 
-    from stablegrasp.perception.detect import CELL_M, CLOSE_FRACTION, REGION_M, _class_models, _colour_labels, _groups
+    from stablegrasp.perception.detect import CELL_M, REGION_M, _class_models, _colour_labels, _groups
     from stablegrasp.perception.projection import top_down_mask
 
     (rgb, intrinsics, world_T_camera, models, surface_z, background, colours), _ = blocks_render
@@ -125,7 +125,7 @@ def test_top_down_masks_come_from_a_window_as_from_the_whole_grid(blocks_render)
         mask = (labels == g).astype(np.uint8)
         whole = cv2.warpPerspective(mask, image_from_grid, (grid.cells, grid.cells),
                                     flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP)
-        close = max(3, int(CLOSE_FRACTION * min(p.width for p in group.poses) / CELL_M) | 1)
+        close = group.close_cells
         whole = cv2.morphologyEx(whole, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close, close)))
         whole = cv2.morphologyEx(whole, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3)))
         window, (col, row) = top_down_mask(mask, grid, image_from_grid, close)

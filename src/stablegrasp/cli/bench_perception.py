@@ -20,20 +20,33 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from typing import Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:  # the simulator and perception load only when the command runs
+    from stablegrasp.perception.detect import Detection
+    from stablegrasp.interfaces import ObjectState
 
 
 MATCH_GATE_M = 0.03
 DEVELOPMENT_SEEDS = range(1000, 1100)
 
 
+def match_to_truth(truth: Sequence[ObjectState], detections: Sequence[Detection]) -> list[tuple[int, int]]:
+    """One-to-one pairs (i, j) of the simulator's objects and detections, nearest centres within
+    ``MATCH_GATE_M``: how the benchmark scores perception and how train-perception labels crops."""
+    from stablegrasp.perception.tracking import match
+
+    return match(np.array([t.pose[:2, 3] for t in truth]).reshape(-1, 2),
+                 np.array([d.center_xy for d in detections]).reshape(-1, 2), MATCH_GATE_M)
+
+
 def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
     import torch
 
     from stablegrasp.config import config_to_dict, load_config
-    from stablegrasp.perception.tracking import match
     from stablegrasp.task.sim_workcell import SideView
     from stablegrasp.world.scenes import make_scene
     from stablegrasp.world.sim import SimCell
@@ -62,8 +75,7 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
         times_ms.append(1e3 * (time.perf_counter() - start))
         cpu_ms.append(1e3 * (time.process_time() - cpu))
         truth = cell.objects()
-        pairs = match(np.array([t.pose[:2, 3] for t in truth]).reshape(-1, 2),
-                      np.array([d.center_xy for d in detections]).reshape(-1, 2), MATCH_GATE_M)
+        pairs = match_to_truth(truth, detections)
         objects += len(truth)
         missed += len(truth) - len(pairs)
         spurious += len(detections) - len(pairs)

@@ -76,9 +76,8 @@ def render_crops(cfg, scenes: int) -> dict[str, np.ndarray]:
     indices into ``classes``, scenes (N,) each crop's scene seed, and the crop side ``side_m``."""
     from tqdm import tqdm
 
-    from stablegrasp.cli.bench_perception import MATCH_GATE_M
+    from stablegrasp.cli.bench_perception import match_to_truth
     from stablegrasp.perception.detect import crop_side_m
-    from stablegrasp.perception.tracking import match
     from stablegrasp.task.sim_workcell import SideView
     from stablegrasp.world.scenes import make_scene
     from stablegrasp.world.sim import SimCell
@@ -91,9 +90,7 @@ def render_crops(cfg, scenes: int) -> dict[str, np.ndarray]:
         cell.load_scene(make_scene(cfg, seed))
         detections = view.perceive(cell)
         truth = cell.objects()
-        pairs = match(np.array([t.pose[:2, 3] for t in truth]).reshape(-1, 2),
-                      np.array([d.center_xy for d in detections]).reshape(-1, 2), MATCH_GATE_M)
-        for i, j in pairs:
+        for i, j in match_to_truth(truth, detections):
             crops.append(detections[j].crop)
             labels.append(classes.index(truth[i].class_name))
             seeds.append(seed)

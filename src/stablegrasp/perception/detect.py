@@ -101,6 +101,12 @@ class _Group:
     def elongated(self) -> bool:
         return all(p.elongated for p in self.poses)
 
+    @property
+    def close_cells(self) -> int:
+        """Closing kernel of the group's top-down masks (odd, cells): it bridges gaps within one
+        object (a spring's coils, shading along a rod), up to a fraction of the narrowest silhouette."""
+        return max(3, int(CLOSE_FRACTION * min(p.width for p in self.poses) / CELL_M) | 1)
+
 
 class _Instance(NamedTuple):
     """One object found in a colour group's mask: its top-down cells (col, row) on ``grid``, its
@@ -151,10 +157,7 @@ def perceive(
         grid = PlaneGrid((0.0, 0.0), REGION_M, CELL_M, surface_z + group.plane_height)
         image_from_grid = grid.image_from_grid(intrinsics, world_T_camera)
         mask = (labels == g).astype(np.uint8)
-        # Closing bridges gaps within one object (a spring's coils, shading along a rod), up to a
-        # fraction of the group's narrowest silhouette.
-        close = max(3, int(CLOSE_FRACTION * min(p.width for p in group.poses) / CELL_M) | 1)
-        objects = _instances(*top_down_mask(mask, grid, image_from_grid, close), group)
+        objects = _instances(*top_down_mask(mask, grid, image_from_grid, group.close_cells), group)
         for cells, pixels in zip(objects, image_pixels(objects, grid, image_from_grid, mask)):
             centre = grid.to_world(*cells.mean(axis=0))
             crop = instance_crop(rgb, pixels, intrinsics, world_T_camera, grid.z0, centre, side_m)

@@ -93,7 +93,7 @@ def top_down_mask(mask: np.ndarray, grid: PlaneGrid, image_from_grid: np.ndarray
 
 
 def image_pixels(objects: list[np.ndarray], grid: PlaneGrid, image_from_grid: np.ndarray,
-                  mask: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+                 mask: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per object (its top-down cells (col, row) on ``grid``, which no other object's share): the
     (rows, cols) of the image pixels of ``mask`` that fall on its cells."""
     v, u = np.nonzero(mask)
