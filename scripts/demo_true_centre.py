@@ -9,8 +9,11 @@ target's centre, at the start and every time the planner looks again, is the sim
 the primitives, the success check) is the demo's. Where ``truth`` succeeds and ``perception`` does
 not, what perception's centre or tracking does to the policy is what failed. The JSON lists each
 seed's two outcomes (claimed by the planner, the true target placed, actions) and, for the
-perception run, the distance from perception's centre to the true one at each look (mm; null where
-the side camera no longer saw the target).
+perception run, at each look: the distance from the tracked centre to the true one
+(``centre_error_mm``; null where no detection had the target's id), from the detection nearest to
+the true target (``nearest_detection_mm``: small where the side camera still saw the target under
+another id), how far the target moved since the previous look (``target_moved_mm``), and how many
+objects moved more than 1 cm (``objects_moved``).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import numpy as np
 
 def pursue(objects: str, seed: int, policy: str, truth: bool) -> dict:
     from stablegrasp.config import load_config
+    from stablegrasp.perception.detect import Detection
     from stablegrasp.policy.agent import Agent, resolve_policy
     from stablegrasp.task.planner import TaskPlanner
     from stablegrasp.task.sim_workcell import SimWorkcell
@@ -34,8 +38,14 @@ def pursue(objects: str, seed: int, policy: str, truth: bool) -> dict:
     class Planner(TaskPlanner):
         """The planner, looking up the target where ``locate`` says (after perception's look)."""
 
-        def _find(self, target_id: int) -> tuple[float, float] | None:
-            return locate(super()._find(target_id))
+        seen: list[Detection] = []  # the detections of the last look
+
+        def look(self, taken: bool = False) -> list[Detection]:
+            self.seen = super().look(taken)
+            return self.seen
+
+        def _find(self, target_id: int, taken: bool = False) -> tuple[float, float] | None:
+            return locate(super()._find(target_id, taken))
 
     cfg = load_config(objects)
     agent = Agent.load(resolve_policy(policy, cfg.name, "ours"), cfg)
@@ -50,14 +60,26 @@ def pursue(objects: str, seed: int, policy: str, truth: bool) -> dict:
         now = {o.id: o for o in sim.objects()}.get(true_id)
         return None if now is None else (float(now.pose[0, 3]), float(now.pose[1, 3]))
 
-    errors_mm: list[float | None] = []
+    looks: dict[str, list] = {"centre_error_mm": [], "nearest_detection_mm": [], "target_moved_mm": [],
+                              "objects_moved": []}
+    before = {o.id: o.pose[:2, 3] for o in at_start}
+
+    def mm(a, b) -> float | None:
+        return None if a is None or b is None else round(1e3 * float(np.hypot(a[0] - b[0], a[1] - b[1])), 1)
 
     def locate(seen: tuple[float, float] | None) -> tuple[float, float] | None:
+        nonlocal before
         now = true_xy()
         if truth:
             return now
-        errors_mm.append(None if seen is None or now is None else
-                         round(1e3 * float(np.hypot(seen[0] - now[0], seen[1] - now[1])), 1))
+        objects = {o.id: o.pose[:2, 3] for o in sim.objects()}
+        nearest = (min(planner.seen, key=lambda d: np.hypot(*(np.asarray(d.center_xy) - now))).center_xy
+                   if planner.seen and now is not None else None)
+        looks["centre_error_mm"].append(mm(seen, now))
+        looks["nearest_detection_mm"].append(mm(nearest, now))
+        looks["target_moved_mm"].append(mm(now, before.get(true_id)))
+        looks["objects_moved"].append(int(sum(np.hypot(*(xy - before[i])) > 0.01 for i, xy in objects.items() if i in before)))
+        before = objects
         return seen
 
     if truth:
@@ -65,7 +87,7 @@ def pursue(objects: str, seed: int, policy: str, truth: bool) -> dict:
     report = planner.pursue(target)
     return {"claimed": report.success, "placed": true_id not in {o.id for o in sim.objects()},
             "actions": report.actions, "ended": report.ended,
-            **({} if truth else {"centre_error_mm": errors_mm})}
+            **({} if truth else looks)}
 
 
 def main() -> None:
@@ -81,10 +103,31 @@ def main() -> None:
         seeds[seed] = {mode: pursue(args.objects, seed, args.policy, mode == "truth") for mode in ("perception", "truth")}
         print(seed, {mode: (r["claimed"], r["placed"]) for mode, r in seeds[seed].items()}, flush=True)
     tally = {mode: sum(s[mode]["claimed"] and s[mode]["placed"] for s in seeds.values()) for mode in ("perception", "truth")}
+    lost = [s for s, r in seeds.items() if not (r["perception"]["claimed"] and r["perception"]["placed"])]
+    jumped = {s: first_jump(seeds[s]["perception"]) for s in lost}
+    track_jumped = {s: j for s, j in jumped.items() if j is not None}
     args.json.write_text(json.dumps({"objects": args.objects, "policy": args.policy, "seeds": [first, last],
-                                     "confirmed_successes": tally, "per_seed": seeds}, indent=1))
+                                     "confirmed_successes": tally,
+                                     "lost_seeds": lost, "track_jumped_in_lost_seeds": track_jumped,
+                                     "per_seed": seeds}, indent=1))
     print(f"{args.objects}: confirmed successes with perception's centre {tally['perception']}, "
-          f"with the true centre {tally['truth']} of {len(seeds)}")
+          f"with the true centre {tally['truth']} of {len(seeds)}; in {len(track_jumped)} of the "
+          f"{len(lost)} scenes lost the track jumped more than {JUMP_MM:.0f} mm, with the target in sight "
+          f"in {sum(j['nearest_detection_mm'] is not None and j['nearest_detection_mm'] < SEEN_MM for j in track_jumped.values())}")
+
+
+JUMP_MM = 25.0  # a tracked centre this far from the true target follows another object
+SEEN_MM = 10.0  # a detection this near the true target is the target, seen under another id
+
+
+def first_jump(run: dict) -> dict | None:
+    """The first look at which the tracked centre lay JUMP_MM or more from the true target: that look's
+    figures, or None where the track never jumped."""
+    for k, error in enumerate(run["centre_error_mm"]):
+        if error is not None and error >= JUMP_MM:
+            return {"look": k, **{key: run[key][k] for key in
+                                  ("centre_error_mm", "nearest_detection_mm", "target_moved_mm", "objects_moved")}}
+    return None
 
 
 if __name__ == "__main__":

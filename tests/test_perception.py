@@ -169,6 +169,29 @@ def test_tracker_keeps_an_id_when_perception_renames_the_class():
     assert third[1].id == cap.id and third[0].id != cap.id
 
 
+def test_tracker_keeps_the_one_object_a_push_carried_beyond_the_gate():
+    def cans(*xs):
+        return [Detection(k, "can", (x, 0.0), 100, 1e-3, 0.0) for k, x in enumerate(xs)]
+
+    tracker = Tracker(gate_m=0.05, reach_m=0.2)
+    first = tracker.update(cans(0.0, 0.3))
+    # The can at 0 rolled 12 cm and is seen as a box: the only object gone, the only one new.
+    moved = tracker.update([Detection(0, "box", (0.12, 0.0), 100, 1e-3, 0.0), *cans(0.3)[:1]])
+    assert [d.id for d in moved] == [first[0].id, first[1].id]
+    # After a grasp took the can at 0 away, a can seen at 0.12 is one it had hidden.
+    taken = Tracker(gate_m=0.05, reach_m=0.2)
+    first = taken.update(cans(0.0, 0.3))
+    assert taken.update(cans(0.12, 0.3), taken=True)[0].id not in {d.id for d in first}
+    # Beyond reach it is a new object.
+    far = Tracker(gate_m=0.05, reach_m=0.1)
+    first = far.update(cans(0.0, 0.3))
+    assert far.update(cans(0.12, 0.3))[0].id not in {d.id for d in first}
+    # Two gone and two new at once: nothing tells which is which, so both are new.
+    pile = Tracker(gate_m=0.05, reach_m=0.2)
+    first = pile.update(cans(0.0, 0.02, 0.3))
+    assert {d.id for d in pile.update(cans(0.12, 0.14, 0.3))[:2]}.isdisjoint({first[0].id, first[1].id})
+
+
 def test_bench_perception_times_perception_apart_from_rendering(tmp_path):
     import json
 

@@ -5,6 +5,13 @@ nearest to it (an optimal one-to-one assignment, within ``gate_m``); a new objec
 Perception sometimes names an object's class differently from one image to the next (a block seen on
 another face, a tooth turned over), so a change of class does not break the track; it costs
 ``CLASS_CHANGE_M`` of distance, so that a detection of the same class wins when there is one.
+
+A push can carry an object farther than the gate (a can rolls on after the finger stops) or leave it
+renamed beyond it. When, after that, exactly one known object is gone and exactly one new one
+appears, within ``reach_m`` of each other, they are one object: it keeps its id. Not after a grasp
+took an object away: the one gone is then the one taken, and the one new was under or behind it.
+Where several go and come at once (teeth in a pile) nothing tells them apart, and the new ones get
+new ids.
 """
 
 from __future__ import annotations
@@ -33,20 +40,29 @@ def match(a_xy: np.ndarray, b_xy: np.ndarray, gate_m: float, extra: np.ndarray |
 
 
 class Tracker:
-    """Gives each object the same id in every image; ``gate_m``: how far an object may move unseen."""
+    """Gives each object the same id in every image; ``gate_m``: how far an object may move unseen;
+    ``reach_m``: how far the one object gone and the one new may lie apart to be one object
+    (``gate_m`` by default)."""
 
-    def __init__(self, gate_m: float = 0.05) -> None:
+    def __init__(self, gate_m: float = 0.05, reach_m: float | None = None) -> None:
         self.gate_m = gate_m
+        self.reach_m = gate_m if reach_m is None else reach_m
         self._known: list[Detection] = []
         self._next_id = 0
 
-    def update(self, detections: Sequence[Detection]) -> list[Detection]:
-        """The detections of a new image with the ids of the objects they continue."""
+    def update(self, detections: Sequence[Detection], taken: bool = False) -> list[Detection]:
+        """The detections of a new image with the ids of the objects they continue; ``taken``: an
+        object was taken off the work surface since the last image."""
         old = self._known
         changed = np.array([[a.class_name != b.class_name for b in detections] for a in old], float)
         pairs = match(np.array([d.center_xy for d in old]).reshape(-1, 2),
                       np.array([d.center_xy for d in detections]).reshape(-1, 2), self.gate_m,
                       CLASS_CHANGE_M * changed.reshape(len(old), len(detections)))
+        gone = sorted(set(range(len(old))) - {i for i, _ in pairs})
+        new = sorted(set(range(len(detections))) - {j for _, j in pairs})
+        if not taken and len(gone) == 1 and len(new) == 1 and np.hypot(
+                *np.subtract(old[gone[0]].center_xy, detections[new[0]].center_xy)) < self.reach_m:
+            pairs.append((gone[0], new[0]))
         ids = {j: old[i].id for i, j in pairs}
         tracked = []
         for k, d in enumerate(detections):

@@ -139,12 +139,15 @@ class TaskPlanner:
         self.cell, self.agent, self.cfg = cell, agent, cfg
         self.on_decision = on_decision
         self.log = log
-        # A push may carry an object a whole stroke away between two looks.
-        self.tracker = Tracker(gate_m=cfg.primitive.push_length_m + 0.03)
+        # A push may carry an object a whole stroke away between two looks, and one object rolling or
+        # sliding on after the stroke (a can pushed 13 cm by a 10 cm stroke) another stroke beyond.
+        stroke = cfg.primitive.push_length_m
+        self.tracker = Tracker(gate_m=stroke + 0.03, reach_m=2 * stroke + 0.03)
         self.steps = 0  # actions over all targets
 
-    def look(self) -> list[Detection]:
-        return self.tracker.update(self.cell.look())
+    def look(self, taken: bool = False) -> list[Detection]:
+        """What the side camera sees now, tracked; ``taken``: a grasp took an object away since the last look."""
+        return self.tracker.update(self.cell.look(), taken)
 
     def order(self, detections: Sequence[Detection], target: str | None) -> list[Detection]:
         """Targets in the order to pursue: the class or id named, else the default order."""
@@ -207,7 +210,7 @@ class TaskPlanner:
             guard.tried(xy, heightmap, decision, refused=record.refused is not None, missed=record.missed)
             if record.holding:
                 self.cell.place_held()
-            seen = self._find(target.id)
+            seen = self._find(target.id, taken=record.holding)
             if record.holding:
                 if seen is None and self._on_target(heightmap, *record.pixel) and self._left_its_place(xy, heightmap):
                     report.success = True
@@ -260,8 +263,8 @@ class TaskPlanner:
         _, labels = cv2.connectedComponents(occupied)
         return int(labels[row, col]) in set(np.unique(self._centre(labels)).tolist()) - {0}
 
-    def _find(self, target_id: int) -> tuple[float, float] | None:
-        for d in self.look():
+    def _find(self, target_id: int, taken: bool = False) -> tuple[float, float] | None:
+        for d in self.look(taken):
             if d.id == target_id:
                 return d.center_xy
         return None
