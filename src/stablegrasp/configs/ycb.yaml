@@ -8,3 +8,7 @@ camera: {width: 320, height: 240}
 # threshold: `stablegrasp calibrate-entropy --objects ycb --scenes 20` (alone 0.17-0.58, clutter 1.39-2.14 nats)
 entropy: {bins: 32, max_height_m: 0.20, threshold: 1.389}  # just below the least cluttered scene
 scene: {layout: clutter, min_objects: 6, max_objects: 10, spread_m: 0.12}
+# centre_error_m: training heightmaps centred off the target by 2.5 mm a axis, as perception's centre is
+# (see suspension.yaml): evaluation level (98.5% / 83.1% against 100% / 84.0%), the demo's confirmed
+# successes 17 -> 19 of 20 with 0.8.2's tracker and no neighbour claimed (README, "0.8.2").
+learning: {centre_error_m: 0.0025}
