@@ -48,6 +48,8 @@ from stablegrasp.cli.main import main
         (["bench", "train", "--steps", "1"], "--steps must be 2..100000000, not 1"),
         (["train-perception", "--objects", "blocks", "--out", "p", "--scenes", "5"], "--scenes must be 10..100000, not 5"),
         (["train-perception", "--objects", "blocks", "--out", "p", "--epochs", "0"], "--epochs must be 1..1000, not 0"),
+        (["train-perception", "--objects", "blocks", "--out", "p", "--seed", str(2**32)],
+         f"--seed must be 0..{2**32 - 1}, not {2**32}"),
         (["train-perception", "--objects", "spoons", "--out", "p"], "unknown object set 'spoons'"),
     ],
 )

@@ -187,6 +187,28 @@ def test_a_frame_cropped_to_the_box_column_gives_the_same_heightmap():
     assert np.array_equal(whole, cropped, equal_nan=True) and np.nanmax(whole) == pytest.approx(0.05, abs=1e-4)
 
 
+def test_the_box_filter_keeps_every_point_of_every_cell_in_their_order():
+    """heightmap_from_depth back-projects only the pixels whose x, y land near the box: its heightmap
+    must be that of every valid pixel's point, to the bit (a cell's mean sums in point order), for a
+    tilted camera, dropouts and NaN."""
+    from stablegrasp.geometry.heightmap import depth_to_world
+
+    intr = Intrinsics.from_fov(640, 360, 70.0, 55.0)
+    cam = looking_down(0.45)
+    a = 0.3
+    cam[:3, :3] = cam[:3, :3] @ np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), -np.sin(a)], [0.0, np.sin(a), np.cos(a)]])
+    depth = render_box_depth(intr, cam, np.array([0.06, -0.08, 0.0]), np.array([0.14, -0.04, 0.05]))
+    depth += np.random.default_rng(0).normal(0.0, 0.0013, depth.shape)
+    depth[::7, ::5] = 0.0
+    depth[40, 10:300] = np.nan
+    grid = HeightmapGrid(HeightmapConfig(size_m=0.12, resolution_m=0.002), center=(0.1, -0.05))
+    every = grid.from_world_points(depth_to_world(depth, intr, cam), 0.0)
+    boxed = heightmap_from_depth(depth, intr, cam, grid)
+    assert np.isfinite(every).sum() > 0.9 * every.size
+    assert np.array_equal(every, boxed, equal_nan=True)
+    assert len(depth_to_world(depth, intr, cam, within=((0.0, 0.05), (-1.0, 1.0)))) < 0.5 * np.isfinite(depth).sum()
+
+
 def test_bench_heightmap_times_a_real_frame_whole_and_cropped(tmp_path):
     import json
 

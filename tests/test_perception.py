@@ -6,9 +6,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from stablegrasp.config import load_config
-from stablegrasp.geometry.heightmap import Intrinsics
+from stablegrasp.geometry.heightmap import Intrinsics, nonzero_pixels
 from stablegrasp.perception.appearance import chromaticity, silhouette_stats
 from stablegrasp.perception.detect import Detection, colour_distance, perceive
 from stablegrasp.perception.projection import PlaneGrid, plane_to_image, project_to_plane
@@ -23,6 +25,35 @@ def _camera() -> tuple[Intrinsics, np.ndarray]:
     pose[:3, :3] = np.diag([1.0, -1.0, -1.0])
     pose[:3, 3] = (0.2, 0.1, 1.0)
     return intrinsics, pose
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)  # the same examples in every run
+@given(st.integers(1, 6), st.integers(1, 40), st.integers(0, 2**32 - 1))
+def test_the_shortcuts_give_what_numpy_gives(rows, cols, seed):
+    """Perception's fast forms of np.nonzero, np.median over masked rows and np.unique over colours
+    give numpy's results exactly (detections are compared to the digit across versions)."""
+    from stablegrasp.perception.detect import _distinct, _masked_median
+
+    rng = np.random.default_rng(seed)
+    mask = rng.random((rows, cols)) < rng.random()
+    assert all(np.array_equal(a, b) for a, b in zip(nonzero_pixels(mask), np.nonzero(mask)))
+    values = rng.normal(size=(rows, cols)).astype(np.float32)
+    expected = [np.median(v[k]) if k.any() else 0.0 for v, k in zip(values, mask)]
+    assert np.array_equal(_masked_median(values, mask), expected)
+    pixels = rng.integers(0, 4, (rows * cols, 3)).astype(np.uint8) * 85
+    colours, of = _distinct(pixels)
+    assert np.array_equal(colours[of], pixels) and len(colours) == len(np.unique(pixels, axis=0))
+    if mask.any():  # the minimum-area rectangle from each row's two ends is that of every cell
+        import cv2
+
+        from stablegrasp.perception.appearance import shape_of
+
+        r, c = np.nonzero(mask)
+        cells = np.stack([c, r], axis=1).astype(np.float32)[rng.permutation(len(r))]
+        _, length, width, _, _ = shape_of(cells)
+        (_, _), (w, h), _ = cv2.minAreaRect(cells)
+        assert (length - 1.0) * (width - 1.0) == pytest.approx(w * h, rel=1e-4, abs=1e-4)
+        assert length - 1.0 == pytest.approx(max(w, h), rel=1e-4, abs=1e-4) or w * h < 1e-3
 
 
 def test_plane_homography_matches_the_pinhole_model():

@@ -7,7 +7,7 @@ the set's models (and its shipped classifier, unless ``--classes-by shape``). De
 identification accuracy (true objects matched to a detection of the right class / all true objects),
 the classification accuracy (matched objects whose detection names their class / matched objects),
 missed objects (true objects without a detection) and spurious detections. Time per image is
-perception's alone, on one thread (``perceive_ms_median`` wall, ``perceive_cpu_ms_median`` CPU);
+perception's alone, on one thread of every library (``perceive_ms_median`` wall, ``perceive_cpu_ms_median`` CPU);
 the simulator's rendering is reported beside it (``render_ms_median``), since a real camera
 delivers the image instead.
 
@@ -44,7 +44,9 @@ def match_to_truth(truth: Sequence[ObjectState], detections: Sequence[Detection]
 
 
 def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
+    import cv2
     import torch
+    from threadpoolctl import threadpool_limits
 
     from stablegrasp.config import config_to_dict, load_config
     from stablegrasp.task.sim_workcell import SideView
@@ -59,7 +61,12 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
     cell = SimCell(cfg, render_side=True)
     view = SideView(cell, learned=args.classes_by == "learned")  # the empty cell, arm at home
 
-    torch.set_num_threads(1)  # the goal is per image on one core
+    # The goal is per image on one core: every thread pool perception's libraries keep (torch's,
+    # OpenCV's, numpy's BLAS) is held to one thread, or their idle threads' spinning counts as CPU time.
+    torch.set_num_threads(1)
+    cv2_threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    threads = threadpool_limits(1)
     errors_mm: list[float] = []
     times_ms: list[float] = []
     cpu_ms: list[float] = []  # what the wall time is when nothing else shares the core
@@ -82,6 +89,8 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
         for i, j in pairs:
             errors_mm.append(1e3 * float(np.linalg.norm(truth[i].pose[:2, 3] - np.array(detections[j].center_xy))))
             identified += truth[i].class_name == detections[j].class_name
+    threads.restore_original_limits()
+    cv2.setNumThreads(cv2_threads)
     return {
         "objects": cfg.name,
         "scenes": scenes,

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stablegrasp.cli.checks import check_range
+from stablegrasp.cli.checks import check_range, check_seed
 from stablegrasp.errors import UserError
 from stablegrasp.storage import atomic_write, check_output, write_json
 
@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
 
     check_range("--scenes", args.scenes, 10, MAX_SCENES)
     check_range("--epochs", args.epochs, 1, MAX_EPOCHS)
-    check_range("--seed", args.seed, 0, 2**31 - 1)
+    check_seed(args.seed)
     check_output(args.out, "--out", folder=True)
     cfg = load_config(args.objects, args.set)
     crops = args.out / "crops.npz"

@@ -31,6 +31,7 @@ import functools
 from dataclasses import dataclass
 from typing import overload
 
+import cv2
 import numpy as np
 
 from stablegrasp.config import HeightmapConfig, RewardConfig
@@ -69,38 +70,64 @@ def _normalised_rays(intrinsics: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
 
 
 def depth_to_world(depth: np.ndarray, intrinsics: Intrinsics, world_T_camera: np.ndarray,
-                   region: tuple[slice, slice] | None = None) -> np.ndarray:
+                   region: tuple[slice, slice] | None = None,
+                   within: tuple[tuple[float, float], tuple[float, float]] | None = None) -> np.ndarray:
     """World points (M, 3) float32 of the valid pixels of a depth image (or of its ``region``, a
-    (rows, cols) rectangle), one per pixel.
+    (rows, cols) rectangle), one per pixel, in row-major order; with ``within`` ((x_min, x_max),
+    (y_min, y_max)), world metres, only those whose x and y lie within that box.
 
     ``depth``: (H, W) metres along the optical axis; 0, negative, NaN and inf mark invalid pixels.
     A pixel's world point is t + z R (x/z, y/z, 1). Its ray's x/z depends on the column alone and y/z
     on the row alone, so each world axis's ray component R_i (x/z, y/z, 1) is an outer sum of a row
     and a column vector: one pass over the frame per axis, not four (a 1280x720 frame spent most of
     its time there). The result is a transposed (3, M) array: each axis's M values lie together.
+    With ``within``, x and y are found for every pixel and the rest of the work is done for the few
+    that land in the box (a heightmap's box is a twentieth of a wrist camera's view).
     """
     z = np.asarray(depth, dtype=np.float32)
     if z.shape != (intrinsics.height, intrinsics.width):
         raise ValueError(f"depth image is {z.shape}, intrinsics say {(intrinsics.height, intrinsics.width)}")
     region = region or (slice(None), slice(None))
     z = z[region]
-    with np.errstate(invalid="ignore"):
-        valid = (z > 0) & (z < np.inf)  # False for NaN
-    zv = z[valid]
     xn, yn = (r[region] for r in _normalised_rays(intrinsics))
     ray_x, ray_y = xn[0], yn[:, 0]  # per column, per row
     rotation = np.asarray(world_T_camera[:3, :3], dtype=np.float32)
     translation = np.asarray(world_T_camera[:3, 3], dtype=np.float32)
+
+    def coordinate(axis: int, at: np.ndarray | tuple[np.ndarray, np.ndarray] | tuple[slice, slice],
+                   depth_at: np.ndarray) -> np.ndarray:
+        """World coordinate ``axis`` of the pixels ``at`` (a mask, every pixel, or a few pixels'
+        rows and columns: their ray terms alone), of depths ``depth_at``."""
+        r = rotation[axis]
+        if isinstance(at, tuple) and isinstance(at[0], np.ndarray):
+            rows, cols = at
+            along = (r[0] * ray_x)[cols] + (r[1] * ray_y)[rows]
+        else:
+            along = ((r[0] * ray_x)[None, :] + (r[1] * ray_y)[:, None])[at]
+        along += r[2]
+        along *= depth_at
+        along += translation[axis]
+        return along
+
+    with np.errstate(invalid="ignore"):
+        valid = (z > 0) & (z < np.inf)  # False for NaN
+        for axis, (low, high) in enumerate(within or ()):
+            seen = coordinate(axis, (slice(None), slice(None)), z)
+            valid &= (seen >= low) & (seen <= high)
+    at = nonzero_pixels(valid) if within else valid
+    zv = z[at]
     points = np.empty((3, len(zv)), np.float32)
     for axis in range(3):
-        r = rotation[axis]
-        component = (r[0] * ray_x)[None, :] + (r[1] * ray_y)[:, None]
-        component += r[2]
-        along = component[valid]
-        along *= zv
-        along += translation[axis]
-        points[axis] = along
+        points[axis] = coordinate(axis, at, zv)
     return points.T
+
+
+def nonzero_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) of a mask's (H, W) non-zero pixels in row-major order, as ``np.nonzero`` gives
+    them, in a twentieth of its time on a large image."""
+    found = cv2.findNonZero(np.ascontiguousarray(mask).view(np.uint8))
+    points = np.zeros((0, 2), np.int32) if found is None else found.reshape(-1, 2)
+    return points[:, 1], points[:, 0]
 
 
 def project_to_image(points_world: np.ndarray, intrinsics: Intrinsics,
@@ -264,6 +291,31 @@ def check_depth_units(depth: np.ndarray, expected_m: float) -> None:
         raise UserError(f"the depth image's median is {median:.4g} where about {expected_m:.3g} m is expected{hint}")
 
 
+BOX_FILTER_FRACTION = 0.5  # the box's footprint under this fraction of the pixels read: filter by x, y first
+
+
+def _pixel_count(region: tuple[slice, slice]) -> int:
+    rows, cols = region
+    return (rows.stop - rows.start) * (cols.stop - cols.start)
+
+
+def _overlap(a: slice, b: slice) -> slice:
+    start = max(a.start, b.start)
+    return slice(start, max(start, min(a.stop, b.stop)))
+
+
+def _valid_box(depth: np.ndarray) -> tuple[slice, slice]:
+    """The smallest pixel rectangle (rows, cols) holding every valid pixel of a depth image (the
+    simulated wrist camera casts only the rays that can reach the heightmap: 6-35% of its frame)."""
+    depth = np.asarray(depth)
+    with np.errstate(invalid="ignore"):
+        valid = (depth > 0) & (depth < np.inf)
+    rows, cols = np.flatnonzero(valid.any(axis=1)), np.flatnonzero(valid.any(axis=0))
+    if not len(rows):
+        return slice(0, 0), slice(0, 0)
+    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
+
+
 def heightmap_from_depth(
     depth: np.ndarray,
     intrinsics: Intrinsics,
@@ -280,10 +332,21 @@ def heightmap_from_depth(
     see the box's column up to that height are back-projected (a real 1280x720 frame: a fifth to a
     half of it); a return above it, were there one, would leave its cells unknown, never wrong.
     """
-    region = None
+    region = _valid_box(depth)
     if max_height_m is not None:
-        region = pixels_seeing(grid.column(surface_z, surface_z + max_height_m), intrinsics, world_T_camera)
-    return grid.from_world_points(depth_to_world(depth, intrinsics, world_T_camera, region), surface_z, surface)
+        column = pixels_seeing(grid.column(surface_z, surface_z + max_height_m), intrinsics, world_T_camera)
+        (rows, cols), (column_rows, column_cols) = region, column
+        region = _overlap(rows, column_rows), _overlap(cols, column_cols)
+    within = None
+    if _pixel_count(pixels_seeing(grid.column(surface_z, surface_z), intrinsics, world_T_camera)) \
+            < BOX_FILTER_FRACTION * _pixel_count(region):
+        # The box is a small part of the pixels to read (a real camera's whole frame): only the points
+        # within a cell of it are made; from_world_points then finds each one's cell.
+        (x0, x1), (y0, y1) = grid.extent
+        margin = grid.resolution
+        within = ((x0 - margin, x1 + margin), (y0 - margin, y1 + margin))
+    points = depth_to_world(depth, intrinsics, world_T_camera, region, within)
+    return grid.from_world_points(points, surface_z, surface)
 
 
 def heightmap_changed(before: np.ndarray, after: np.ndarray, cfg: RewardConfig) -> bool:

@@ -171,9 +171,24 @@ def silhouette_stats(outlines: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray
 def shape_of(cells: np.ndarray) -> tuple[float, float, float, float, np.ndarray]:
     """Of a region given as cell coordinates (N, 2): area and sides of its minimum-area rectangle
     (cells), fill (area over that rectangle) and centroid (cells)."""
-    (_, _), (w, h), _ = cv2.minAreaRect(cells)
+    (_, _), (w, h), _ = cv2.minAreaRect(_row_ends(cells))
     length, width = max(w, h) + 1.0, min(w, h) + 1.0  # cell centres span one cell less than the region
     return float(len(cells)), length, width, len(cells) / (length * width), cells.mean(axis=0)
+
+
+def _row_ends(cells: np.ndarray) -> np.ndarray:
+    """The first and last cell (col, row) of each row of a region of cells (N, 2) on an integer grid:
+    every vertex of its convex hull is among them, so its minimum-area rectangle comes from two
+    points a row instead of all N (a tenth of the time for a large object)."""
+    rows = np.round(cells[:, 1]).astype(np.int64)
+    top = int(rows.min())
+    first = np.full(int(rows.max()) - top + 1, np.inf, np.float32)
+    last = np.full_like(first, -np.inf)
+    np.minimum.at(first, rows - top, cells[:, 0])
+    np.maximum.at(last, rows - top, cells[:, 0])
+    seen = np.isfinite(first)
+    row = (np.flatnonzero(seen) + top).astype(np.float32)
+    return np.concatenate([np.stack([first[seen], row], 1), np.stack([last[seen], row], 1)])
 
 
 def best_overlaps(regions: np.ndarray, poses: Sequence[Pose]) -> tuple[np.ndarray, np.ndarray]:
@@ -182,13 +197,17 @@ def best_overlaps(regions: np.ndarray, poses: Sequence[Pose]) -> tuple[np.ndarra
     the region's cells (col, row) as seen on each pose's plane."""
     templates = np.concatenate([p.templates for p in poses])
     reach = int(max(np.abs(regions).max(), np.abs(templates).max()))
-    occupied = np.zeros((len(poses), 2 * reach + 1, 2 * reach + 1), bool)  # pose, row, col
-    occupied[np.arange(len(poses))[:, None], regions[..., 1] + reach, regions[..., 0] + reach] = True
-    count = occupied.sum(axis=(1, 2))
-    of_pose = np.repeat(np.arange(len(poses)), [len(p.templates) for p in poses])
+    side = 2 * reach + 1
+    # One flat (pose, row, col) grid, indexed by flat offsets: a tenth of the time of three index arrays.
+    first = np.arange(len(poses)) * side * side
+    occupied = np.zeros(len(poses) * side * side, bool)
+    occupied[(first[:, None] + (regions[..., 1] + reach) * side + regions[..., 0] + reach).ravel()] = True
+    count = occupied.reshape(len(poses), -1).sum(axis=1)
+    of_pose = np.repeat(first, [len(p.templates) for p in poses])
+    hits = np.r_[0, np.cumsum(occupied[of_pose + (templates[:, 1] + reach) * side + templates[:, 0] + reach])]
     sizes = np.concatenate([p.template_sizes for p in poses])
-    common = np.bincount(np.repeat(np.arange(len(sizes)), sizes), minlength=len(sizes),
-                         weights=occupied[of_pose, templates[:, 1] + reach, templates[:, 0] + reach])
+    ends = np.cumsum(sizes)
+    common = (hits[ends] - hits[ends - sizes]).astype(float)  # template cells on the region, per yaw
     areas = np.concatenate([p.template_areas for p in poses])
     common = common * (areas / np.maximum(sizes, 1))
     yaws_per_pose = [len(p.template_sizes) for p in poses]

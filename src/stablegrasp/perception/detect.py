@@ -34,7 +34,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 
-from stablegrasp.geometry.heightmap import Intrinsics
+from stablegrasp.geometry.heightmap import Intrinsics, nonzero_pixels
 from stablegrasp.perception.classifier import CROP_MARGIN, CROP_PX, Classifier, instance_crop
 from stablegrasp.perception.appearance import ClassModel, Pose, best_overlaps, chromaticity, class_models, shape_of
 from stablegrasp.perception.projection import PlaneGrid, image_pixels, top_down_mask
@@ -149,16 +149,17 @@ def perceive(
     if rgb.shape != background.shape or rgb.shape[:2] != (intrinsics.height, intrinsics.width):
         raise ValueError(f"image {rgb.shape}, background {background.shape} and intrinsics disagree")
     camera = world_T_camera[:3, 3]
-    groups = _groups(_class_models(object_set, camera, surface_z, resting), colours)
+    groups = _class_groups(object_set, camera, surface_z, resting, colours)
     labels = _colour_labels(rgb, background, groups)
     side_m = classifier.side_m if classifier else crop_side_m(object_set, world_T_camera, surface_z, resting)
     instances: list[_Instance] = []
-    for g, group in enumerate(groups):
+    for group, (rows, cols) in zip(groups, _pixels_by_label(labels, len(groups))):
         grid = PlaneGrid((0.0, 0.0), REGION_M, CELL_M, surface_z + group.plane_height)
         image_from_grid = grid.image_from_grid(intrinsics, world_T_camera)
-        mask = (labels == g).astype(np.uint8)
+        mask = np.zeros(labels.shape, np.uint8)
+        mask[rows, cols] = 1
         objects = _instances(*top_down_mask(mask, grid, image_from_grid, group.close_cells), group)
-        for cells, pixels in zip(objects, image_pixels(objects, grid, image_from_grid, mask)):
+        for cells, pixels in zip(objects, image_pixels(objects, grid, image_from_grid, (rows, cols))):
             centre = grid.to_world(*cells.mean(axis=0))
             crop = instance_crop(rgb, pixels, intrinsics, world_T_camera, grid.z0, centre, side_m)
             instances.append(_Instance(group, grid, cells, pixels, crop))
@@ -184,18 +185,31 @@ def crop_side_m(object_set: Sequence[ObjectModel], world_T_camera: np.ndarray, s
     return CROP_MARGIN * max(p.length for c in classes for p in c.poses)
 
 
-_cached: list[tuple[tuple, list[ClassModel]]] = []
+# The last object set's class models, and its colour groups by palette.
+_cached: list[tuple[tuple, list[ClassModel], dict[bytes | None, list[_Group]]]] = []
 
 
 def _class_models(object_set: Sequence[ObjectModel], camera: np.ndarray, surface_z: float, resting: str) -> list[ClassModel]:
     """class_models, remembered for the last object set (the same models, by identity) and camera."""
     key = (tuple(object_set), tuple(np.round(camera, 6)), surface_z, resting)
-    for old, classes in _cached:
+    for old, classes, _ in _cached:
         if len(old[0]) == len(key[0]) and all(a is b for a, b in zip(old[0], key[0])) and old[1:] == key[1:]:
             return classes
     classes = class_models(object_set, camera, surface_z, resting)
-    _cached[:] = [(key, classes)]
+    _cached[:] = [(key, classes, {})]
     return classes
+
+
+def _class_groups(object_set: Sequence[ObjectModel], camera: np.ndarray, surface_z: float, resting: str,
+                  colours: np.ndarray | None) -> list[_Group]:
+    """The colour groups of :func:`_class_models`, remembered with them: comparing a dozen classes'
+    colours pair by pair costs a few milliseconds an image."""
+    classes = _class_models(object_set, camera, surface_z, resting)
+    palette = None if colours is None else np.asarray(colours, float).tobytes()
+    by_palette = _cached[0][2]
+    if palette not in by_palette:
+        by_palette[palette] = _groups(classes, colours)
+    return by_palette[palette]
 
 
 def _lab(rgb: np.ndarray) -> np.ndarray:
@@ -234,30 +248,66 @@ def _colour_labels(rgb: np.ndarray, background: np.ndarray, groups: list[_Group]
     """Per pixel: index of its colour group, or -1 (background or no object colour)."""
     # Lab only where the pixel differs from the reference at all: an unchanged pixel is background,
     # and the conversion of the whole image costs more than the rest of this stage.
-    changed = np.nonzero((rgb != background).any(axis=-1))
-    foreground = np.zeros(rgb.shape[:2], np.uint8)
-    foreground[changed] = np.linalg.norm(_lab(rgb[changed] / 255.0) - _lab(background[changed] / 255.0),
-                                         axis=-1) > FOREGROUND_DELTA
-    foreground = cv2.morphologyEx(foreground, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8)).astype(bool)
-    rows, cols = np.nonzero(foreground)  # colours of the foreground only: a small part of the image
-    values = rgb[rows, cols]
-    chroma = chromaticity(values)
+    # Pixels by flat index (row * width + col): one index array gathers a third faster than two.
+    width = rgb.shape[1]
+    pixels, reference = rgb.reshape(-1, 3), background.reshape(-1, 3)
+    rows, cols = nonzero_pixels(_packed(rgb) != _packed(background))
+    changed = rows * width + cols
+    differs = np.zeros(rgb.shape[:2], np.uint8)
+    differs.reshape(-1)[changed] = np.linalg.norm(_lab(pixels[changed] / 255.0) - _lab(reference[changed] / 255.0),
+                                                  axis=-1) > FOREGROUND_DELTA
+    foreground = cv2.morphologyEx(differs, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
+    rows, cols = nonzero_pixels(foreground)  # colours of the foreground only: a small part of the image
+    values = pixels[rows * width + cols]
+    colours, of = _distinct(values)
+    chroma = chromaticity(colours)
     distance = np.stack([np.min([colour_distance(chroma, c.chromaticity) for c in g.classes]
                                 if g.classes else [colour_distance(chroma, g.chromaticity)], axis=0)
-                         for g in groups], axis=-1).reshape(len(values), len(groups))
-    labels = np.full(foreground.shape, -1, np.int64)
-    keep = (distance.min(axis=-1, initial=np.inf) <= CHROMA_GATE) & (values.max(axis=-1, initial=0) < CLIPPED)
-    labels[rows[keep], cols[keep]] = np.argmin(distance[keep], axis=-1)
-    clipped = foreground & (rgb.max(axis=-1) >= CLIPPED)
+                         for g in groups], axis=-1).reshape(len(colours), len(groups))[of]
+    labels = np.full(foreground.shape, -1, np.int16)
+    clipped = values.max(axis=-1, initial=0) >= CLIPPED
+    keep = (distance.min(axis=-1, initial=np.inf) <= CHROMA_GATE) & ~clipped
+    labels.reshape(-1)[(rows * width + cols)[keep]] = np.argmin(distance[keep], axis=-1)
     if clipped.any():
-        # Each clipped pixel takes the label of the nearest labelled pixel (a Voronoi labelling).
-        reach, nearest = cv2.distanceTransformWithLabels((labels < 0).astype(np.uint8), cv2.DIST_L2, 5,
+        # Each clipped pixel takes the label of the nearest labelled pixel (a Voronoi labelling), found
+        # in the foreground's bounding box, which holds every labelled pixel, and a rim for the
+        # transform's steps.
+        rim = 3
+        top, left = max(int(rows.min()) - rim, 0), max(int(cols.min()) - rim, 0)
+        window = labels[top:int(rows.max()) + rim + 1, left:int(cols.max()) + rim + 1]
+        reach, nearest = cv2.distanceTransformWithLabels((window < 0).astype(np.uint8), cv2.DIST_L2, 5,
                                                          labelType=cv2.DIST_LABEL_PIXEL)
         seeds = np.zeros(nearest.max() + 1, labels.dtype) - 1
-        seeds[nearest[labels >= 0]] = labels[labels >= 0]
-        fill = clipped & (reach <= CLIPPED_REACH_PX)
-        labels[fill] = seeds[nearest[fill]]
+        seeds[nearest[window >= 0]] = window[window >= 0]
+        r, c = rows[clipped] - top, cols[clipped] - left
+        fill = reach[r, c] <= CLIPPED_REACH_PX
+        window[r[fill], c[fill]] = seeds[nearest[r[fill], c[fill]]]
     return labels
+
+
+def _distinct(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct colours (K, 3) of pixels (N, 3) uint8 and each pixel's index among them: an
+    object shows a few thousand colours over tens of thousands of pixels, so what is computed per
+    colour is computed once."""
+    packed = (values[:, 0].astype(np.uint32) << 16) | (values[:, 1].astype(np.uint32) << 8) | values[:, 2]
+    _, first, of = np.unique(packed, return_index=True, return_inverse=True)
+    return values[first], of.ravel()
+
+
+def _pixels_by_label(labels: np.ndarray, count: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(rows, cols) of the pixels of each label 0..count-1, in row-major order: one pass over the
+    image instead of one per label."""
+    rows, cols = nonzero_pixels(labels >= 0)
+    of = labels[rows, cols]
+    order = np.argsort(of, kind="stable")
+    bounds = np.searchsorted(of[order], np.arange(count + 1))
+    return [(rows[order[a:b]], cols[order[a:b]]) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def _packed(rgb: np.ndarray) -> np.ndarray:
+    """An RGB image (H, W, 3) uint8 as one 32-bit word per pixel: equal words, equal pixels (a
+    tenth of the time of comparing the channels)."""
+    return cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2RGBA).view(np.uint32)[..., 0]
 
 
 def _instances(top: np.ndarray, corner: np.ndarray, group: _Group) -> list[np.ndarray]:
@@ -272,8 +322,9 @@ def _instances(top: np.ndarray, corner: np.ndarray, group: _Group) -> list[np.nd
     for k in range(1, count):
         if stats[k, cv2.CC_STAT_AREA] < MIN_FRACTION * smallest:
             continue
-        rows, cols = np.nonzero(labels == k)
-        regions.append(np.stack([cols + corner[0], rows + corner[1]], axis=1).astype(np.float32))
+        left, top, width, height = stats[k, :4]  # the region's bounding box: a small part of the window
+        rows, cols = np.nonzero(labels[top:top + height, left:left + width] == k)
+        regions.append(np.stack([cols + left + corner[0], rows + top + corner[1]], axis=1).astype(np.float32))
     if group.one_object:
         return [np.concatenate(regions)] if regions else []
     objects = []
@@ -309,11 +360,11 @@ def _segments(cells: np.ndarray, model: Pose, smallest: float) -> list[np.ndarra
             break
         origin, direction = left[pairs[keep, 0]], direction[keep] / norm[keep, None]
         normal = np.stack([-direction[:, 1], direction[:, 0]], axis=1)
-        offsets = left[None, :, :] - origin[:, None, :]
-        near = np.abs(np.einsum("tnk,tk->tn", offsets, normal)) < half_width
-        along = np.einsum("tnk,tk->tn", offsets, direction)
+        dx, dy = left[None, :, 0] - origin[:, 0, None], left[None, :, 1] - origin[:, 1, None]  # (T, N)
+        near = np.abs(dx * normal[:, 0, None] + dy * normal[:, 1, None]) < half_width
+        along = dx * direction[:, 0, None] + dy * direction[:, 1, None]
         # Count only cells within one rod length of the sample: a rod is a segment, not a line.
-        centre_along = np.array([np.median(a[n]) if n.any() else 0.0 for a, n in zip(along, near)])
+        centre_along = _masked_median(along, near)
         inside = near & (np.abs(along - centre_along[:, None]) < length / 2 + half_width)
         best = int(np.argmax(inside.sum(axis=1)))
         members = inside[best]
@@ -322,6 +373,16 @@ def _segments(cells: np.ndarray, model: Pose, smallest: float) -> list[np.ndarra
         objects.append(left[members])
         left = left[~members]
     return objects
+
+
+def _masked_median(values: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """Per row of ``values`` (T, N), the median of the entries ``keep`` marks (0 where none), as
+    ``np.median`` gives it, for all rows at once."""
+    count = keep.sum(axis=1)
+    ordered = np.sort(np.where(keep, values, np.inf), axis=1)
+    rows = np.arange(len(values))
+    low, high = ordered[rows, np.maximum(count - 1, 0) // 2], ordered[rows, count // 2 - (count == 0)]
+    return np.where(count > 0, (low + high) / 2.0, 0.0)
 
 
 def _classify(cells: np.ndarray, grid: PlaneGrid, group: _Group, camera: np.ndarray, surface_z: float,
@@ -342,9 +403,6 @@ def _classify(cells: np.ndarray, grid: PlaneGrid, group: _Group, camera: np.ndar
         centre = centre + axis * (along.min() + along.max()) / 2.0  # midpoint of the visible extent
     xy = grid.to_world(centre[0:1], centre[1:2])[0]
     poses = [p for p in group.poses if name is None or p.name == name]
-    best = (np.inf, poses[0], xy, area)
-    colour_cost = ({c.name: COLOUR_WEIGHT * float(colour_distance(colour, c.chromaticity)) for c in group.classes}
-                   if colour is not None else {})
     by_shape = len({p.name for p in group.poses}) > 1 and not group.elongated
     world = grid.to_world(cells[:, 0], cells[:, 1])
     scales = np.array([(camera[2] - surface_z - p.plane_height) / (camera[2] - grid.z0) for p in poses])
@@ -352,21 +410,22 @@ def _classify(cells: np.ndarray, grid: PlaneGrid, group: _Group, camera: np.ndar
         # Which yaw's silhouette overlaps the region most, both centred on their centroids.
         seen = (world - world.mean(axis=0))[None] * scales[:, None, None] / CELL_M
         overlaps, yaws = best_overlaps(np.round(seen).astype(np.int64), poses)
-    for j, (pose, scale) in enumerate(zip(poses, scales)):
-        if by_shape:
-            distance, k = 1.0 - overlaps[j], yaws[j]
-            centre = camera[:2] + scale * (xy - camera[:2]) + pose.offsets[k]
-        else:
-            distance = (abs(np.log(scale**2 * area * CELL_M**2 / pose.area))
-                        + abs(np.log(scale * length * CELL_M / pose.length))
-                        + abs(np.log(scale * width * CELL_M / pose.width))
-                        + FILL_WEIGHT * abs(fill - pose.fill))
-            centre = camera[:2] + scale * (xy - camera[:2]) - pose.bias
-        distance += colour_cost.get(pose.name, 0.0)
-        if distance < best[0]:
-            best = (distance, pose, centre, scale**2 * area * CELL_M**2)
-    distance, pose, xy, area_m2 = best
-    return pose, xy, float(distance), float(area_m2)
+        distances = 1.0 - overlaps
+    else:
+        stats = np.array([(p.area, p.length, p.width, p.fill) for p in poses])
+        distances = (np.abs(np.log(scales**2 * area * CELL_M**2 / stats[:, 0]))
+                     + np.abs(np.log(scales * length * CELL_M / stats[:, 1]))
+                     + np.abs(np.log(scales * width * CELL_M / stats[:, 2]))
+                     + FILL_WEIGHT * np.abs(fill - stats[:, 3]))
+    if colour is not None:
+        cost = {c.name: COLOUR_WEIGHT * float(colour_distance(colour, c.chromaticity)) for c in group.classes}
+        distances = distances + np.array([cost.get(p.name, 0.0) for p in poses])
+    j = int(np.argmin(distances))
+    if not np.isfinite(distances[j]):
+        return poses[0], xy, float("inf"), area
+    pose, scale = poses[j], scales[j]
+    shift = pose.offsets[yaws[j]] if by_shape else -pose.bias
+    return pose, camera[:2] + scale * (xy - camera[:2]) + shift, float(distances[j]), float(scale**2 * area * CELL_M**2)
 
 
 def _region_colour(rgb: np.ndarray, pixels: tuple[np.ndarray, np.ndarray]) -> np.ndarray | None:

@@ -93,10 +93,10 @@ def top_down_mask(mask: np.ndarray, grid: PlaneGrid, image_from_grid: np.ndarray
 
 
 def image_pixels(objects: list[np.ndarray], grid: PlaneGrid, image_from_grid: np.ndarray,
-                 mask: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+                 pixels: tuple[np.ndarray, np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per object (its top-down cells (col, row) on ``grid``, which no other object's share): the
-    (rows, cols) of the image pixels of ``mask`` that fall on its cells."""
-    v, u = np.nonzero(mask)
+    (rows, cols) of the image ``pixels`` (rows, cols) that fall on its cells."""
+    v, u = pixels
     grid_from_image = np.linalg.inv(image_from_grid)
     p = grid_from_image @ np.stack([u + 0.0, v + 0.0, np.ones(len(u))])
     col, row = np.floor(p[0] / p[2]).astype(int), np.floor(p[1] / p[2]).astype(int)
