@@ -82,7 +82,7 @@ def depth_to_world(depth: np.ndarray, intrinsics: Intrinsics, world_T_camera: np
     and a column vector: one pass over the frame per axis, not four (a 1280x720 frame spent most of
     its time there). The result is a transposed (3, M) array: each axis's M values lie together.
     With ``within``, x and y are found for every pixel and the rest of the work is done for the few
-    that land in the box (a heightmap's box is a twentieth of a wrist camera's view).
+    that land in the box (a heightmap's box is a twentieth to a fifth of a real 1280x720 frame).
     """
     z = np.asarray(depth, dtype=np.float32)
     if z.shape != (intrinsics.height, intrinsics.width):
@@ -110,11 +110,11 @@ def depth_to_world(depth: np.ndarray, intrinsics: Intrinsics, world_T_camera: np
         return along
 
     with np.errstate(invalid="ignore"):
-        valid = (z > 0) & (z < np.inf)  # False for NaN
+        keep = (z > 0) & (z < np.inf)  # valid: False for NaN
         for axis, (low, high) in enumerate(within or ()):
             seen = coordinate(axis, (slice(None), slice(None)), z)
-            valid &= (seen >= low) & (seen <= high)
-    at = nonzero_pixels(valid) if within else valid
+            keep &= (seen >= low) & (seen <= high)
+    at = nonzero_pixels(keep) if within else keep  # the few in the box by rows and columns
     zv = z[at]
     points = np.empty((3, len(zv)), np.float32)
     for axis in range(3):
@@ -331,6 +331,9 @@ def heightmap_from_depth(
     straight down, its height above the surface less its minimum range. Then only the pixels that can
     see the box's column up to that height are back-projected (a real 1280x720 frame: a fifth to a
     half of it); a return above it, were there one, would leave its cells unknown, never wrong.
+    Either way only the rectangle holding every valid pixel is read, and where the box's footprint
+    is a small part of it, :func:`depth_to_world` filters by x and y first. The heightmap is the
+    same as from every valid pixel's point, to the bit.
     """
     region = _valid_box(depth)
     if max_height_m is not None:
