@@ -12,8 +12,10 @@ seed's two outcomes (claimed by the planner, the true target placed, actions) an
 perception run, at each look: the distance from the tracked centre to the true one
 (``centre_error_mm``; null where no detection had the target's id), from the detection nearest to
 the true target (``nearest_detection_mm``: small where the side camera still saw the target under
-another id), how far the target moved since the previous look (``target_moved_mm``), and how many
-objects moved more than 1 cm (``objects_moved``).
+another id) and from the next nearest (``second_nearest_mm``: how far apart the objects around the
+target lie), how far the target moved since the previous look (``target_moved_mm``), how many
+objects moved more than 1 cm (``objects_moved``), and the class the target's track carried
+(``track_class``).
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ def pursue(objects: str, seed: int, policy: str, truth: bool) -> dict:
             return self.seen
 
         def _find(self, target_id: int, taken: bool = False) -> tuple[float, float] | None:
-            return locate(super()._find(target_id, taken))
+            return locate(super()._find(target_id, taken), target_id)
 
     cfg = load_config(objects)
     agent = Agent.load(resolve_policy(policy, cfg.name, "ours"), cfg)
@@ -60,23 +62,27 @@ def pursue(objects: str, seed: int, policy: str, truth: bool) -> dict:
         now = {o.id: o for o in sim.objects()}.get(true_id)
         return None if now is None else (float(now.pose[0, 3]), float(now.pose[1, 3]))
 
-    looks: dict[str, list] = {"centre_error_mm": [], "nearest_detection_mm": [], "target_moved_mm": [],
-                              "objects_moved": []}
+    looks: dict[str, list] = {"centre_error_mm": [], "nearest_detection_mm": [], "second_nearest_mm": [],
+                              "target_moved_mm": [], "objects_moved": [], "track_class": []}
     before = {o.id: o.pose[:2, 3] for o in at_start}
 
     def mm(a, b) -> float | None:
         return None if a is None or b is None else round(1e3 * float(np.hypot(a[0] - b[0], a[1] - b[1])), 1)
 
-    def locate(seen: tuple[float, float] | None) -> tuple[float, float] | None:
+    def locate(seen: tuple[float, float] | None, target_id: int) -> tuple[float, float] | None:
         nonlocal before
         now = true_xy()
         if truth:
             return now
         objects = {o.id: o.pose[:2, 3] for o in sim.objects()}
-        nearest = (min(planner.seen, key=lambda d: np.hypot(*(np.asarray(d.center_xy) - now))).center_xy
-                   if planner.seen and now is not None else None)
+        by_distance = (sorted(planner.seen, key=lambda d: np.hypot(*(np.asarray(d.center_xy) - now)))
+                       if now is not None else [])
         looks["centre_error_mm"].append(mm(seen, now))
-        looks["nearest_detection_mm"].append(mm(nearest, now))
+        looks["nearest_detection_mm"].append(mm(by_distance[0].center_xy, now) if by_distance else None)
+        # how far the next detection lies: a target that moves farther than this between looks cannot
+        # be followed by position alone
+        looks["second_nearest_mm"].append(mm(by_distance[1].center_xy, now) if len(by_distance) > 1 else None)
+        looks["track_class"].append(next((d.class_name for d in planner.seen if d.id == target_id), None))
         looks["target_moved_mm"].append(mm(now, before.get(true_id)))
         looks["objects_moved"].append(int(sum(np.hypot(*(xy - before[i])) > 0.01 for i, xy in objects.items() if i in before)))
         before = objects
@@ -126,7 +132,9 @@ def first_jump(run: dict) -> dict | None:
     for k, error in enumerate(run["centre_error_mm"]):
         if error is not None and error >= JUMP_MM:
             return {"look": k, **{key: run[key][k] for key in
-                                  ("centre_error_mm", "nearest_detection_mm", "target_moved_mm", "objects_moved")}}
+                                  ("centre_error_mm", "nearest_detection_mm", "second_nearest_mm",
+                                   "target_moved_mm", "objects_moved", "track_class")},
+                    "track_class_before": run["track_class"][k - 1] if k else None}
     return None
 
 
