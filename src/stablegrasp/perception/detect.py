@@ -258,7 +258,8 @@ def _colour_labels(rgb: np.ndarray, background: np.ndarray, groups: list[_Group]
                                                   axis=-1) > FOREGROUND_DELTA
     foreground = cv2.morphologyEx(differs, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
     rows, cols = nonzero_pixels(foreground)  # colours of the foreground only: a small part of the image
-    values = pixels[rows * width + cols]
+    flat = rows * width + cols
+    values = pixels[flat]
     colours, of = _distinct(values)
     chroma = chromaticity(colours)
     distance = np.stack([np.min([colour_distance(chroma, c.chromaticity) for c in g.classes]
@@ -267,7 +268,7 @@ def _colour_labels(rgb: np.ndarray, background: np.ndarray, groups: list[_Group]
     labels = np.full(foreground.shape, -1, np.int16)
     clipped = values.max(axis=-1, initial=0) >= CLIPPED
     keep = (distance.min(axis=-1, initial=np.inf) <= CHROMA_GATE) & ~clipped
-    labels.reshape(-1)[(rows * width + cols)[keep]] = np.argmin(distance[keep], axis=-1)
+    labels.reshape(-1)[flat[keep]] = np.argmin(distance[keep], axis=-1)
     if clipped.any():
         # Each clipped pixel takes the label of the nearest labelled pixel (a Voronoi labelling), found
         # in the foreground's bounding box, which holds every labelled pixel, and a rim for the
@@ -289,8 +290,7 @@ def _distinct(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The distinct colours (K, 3) of pixels (N, 3) uint8 and each pixel's index among them: an
     object shows a few thousand colours over tens of thousands of pixels, so what is computed per
     colour is computed once."""
-    packed = (values[:, 0].astype(np.uint32) << 16) | (values[:, 1].astype(np.uint32) << 8) | values[:, 2]
-    _, first, of = np.unique(packed, return_index=True, return_inverse=True)
+    _, first, of = np.unique(_packed(values), return_index=True, return_inverse=True)
     return values[first], of.ravel()
 
 
@@ -305,9 +305,12 @@ def _pixels_by_label(labels: np.ndarray, count: int) -> list[tuple[np.ndarray, n
 
 
 def _packed(rgb: np.ndarray) -> np.ndarray:
-    """An RGB image (H, W, 3) uint8 as one 32-bit word per pixel: equal words, equal pixels (a
-    tenth of the time of comparing the channels)."""
-    return cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2RGBA).view(np.uint32)[..., 0]
+    """RGB pixels (..., 3) uint8 (an image, or a list of pixels) as one 32-bit word each: equal
+    words, equal pixels (a tenth of the time of comparing the channels)."""
+    rgb = np.ascontiguousarray(rgb)
+    if rgb.size == 0:
+        return np.zeros(rgb.shape[:-1], np.uint32)
+    return cv2.cvtColor(rgb.reshape(-1, 1, 3), cv2.COLOR_RGB2RGBA).view(np.uint32).reshape(rgb.shape[:-1])
 
 
 def _instances(top: np.ndarray, corner: np.ndarray, group: _Group) -> list[np.ndarray]:
