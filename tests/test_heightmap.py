@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from stablegrasp.config import EntropyConfig, HeightmapConfig
 from stablegrasp.geometry.entropy import heightmap_entropy
@@ -209,6 +211,34 @@ def test_the_box_filter_keeps_every_point_of_every_cell_in_their_order():
     assert len(depth_to_world(depth, intr, cam, within=((0.0, 0.05), (-1.0, 1.0)))) < 0.5 * np.isfinite(depth).sum()
 
 
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(tilt=st.floats(-0.6, 0.6), yaw=st.floats(-np.pi, np.pi), shift=st.floats(-0.15, 0.15),
+       near=st.floats(0.05, 0.4), far=st.floats(0.5, 3.0))
+def test_the_pixels_read_hold_every_pixel_whose_point_lands_in_the_box(tilt, yaw, shift, near, far):
+    """pixels_to_read culls by the frame's depth range: for a tilted, turned camera with returns from
+    near the lens to beyond the table, every valid pixel whose point lands in the box lies inside it."""
+    from stablegrasp.geometry.heightmap import depth_to_world, pixels_to_read
+
+    intr = Intrinsics.from_fov(160, 120, 70.0, 55.0)
+    cam = looking_down(0.45, x=0.1 + shift)
+    c, s = np.cos(yaw), np.sin(yaw)
+    turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ np.array(
+        [[1.0, 0.0, 0.0], [0.0, np.cos(tilt), -np.sin(tilt)], [0.0, np.sin(tilt), np.cos(tilt)]])
+    cam[:3, :3] = turn @ cam[:3, :3]
+    depth = np.random.default_rng(0).uniform(near, far, (intr.height, intr.width))
+    depth[::9, ::4] = np.nan
+    grid = HeightmapGrid(HeightmapConfig(size_m=0.12, resolution_m=0.002), center=(0.1, -0.05))
+    rows, cols = pixels_to_read(depth, intr, cam, grid)
+    (x0, x1), (y0, y1) = grid.extent
+    inside = np.zeros(depth.shape, bool)
+    inside[rows, cols] = True
+    points = depth_to_world(depth, intr, cam)  # row-major over the valid pixels
+    lands = (points[:, 0] >= x0) & (points[:, 0] <= x1) & (points[:, 1] >= y0) & (points[:, 1] <= y1)
+    assert np.all(inside[np.isfinite(depth)][lands])
+    every = grid.from_world_points(points, 0.0)
+    assert np.array_equal(every, heightmap_from_depth(depth, intr, cam, grid), equal_nan=True)
+
+
 def test_bench_heightmap_times_a_real_frame_whole_and_cropped(tmp_path):
     import json
 
@@ -217,4 +247,4 @@ def test_bench_heightmap_times_a_real_frame_whole_and_cropped(tmp_path):
     out = tmp_path / "hm.json"
     assert main(["bench", "heightmap", "--objects", "teeth", "--repeats", "1", "--json", str(out)]) == 0
     figures = json.loads(out.read_text())
-    assert figures["frame"] == [1280, 720] and figures["whole_frame_ms"] > 0 and figures["column_ms"] > 0
+    assert figures["frame"] == [1280, 720] and all(figures[f"{name}_ms"] > 0 for name in ("whole_frame", "whole_frame_near_return", "column"))

@@ -30,9 +30,10 @@ def _camera() -> tuple[Intrinsics, np.ndarray]:
 @settings(max_examples=60, deadline=None, derandomize=True)  # the same examples in every run
 @given(st.integers(1, 6), st.integers(1, 40), st.integers(0, 2**32 - 1))
 def test_the_shortcuts_give_what_numpy_gives(rows, cols, seed):
-    """Perception's fast forms of np.nonzero, np.median over masked rows and np.unique over colours
-    give numpy's results exactly (detections are compared to the digit across versions)."""
-    from stablegrasp.perception.detect import _distinct, _masked_median
+    """Perception's fast forms of np.nonzero, np.median over masked rows, np.unique over colours and
+    np.linalg.norm over 3-vectors give numpy's results exactly (detections are compared to the digit
+    across versions)."""
+    from stablegrasp.perception.detect import _distinct, _length, _masked_median
 
     rng = np.random.default_rng(seed)
     mask = rng.random((rows, cols)) < rng.random()
@@ -43,6 +44,9 @@ def test_the_shortcuts_give_what_numpy_gives(rows, cols, seed):
     pixels = rng.integers(0, 4, (rows * cols, 3)).astype(np.uint8) * 85
     colours, of = _distinct(pixels)
     assert np.array_equal(colours[of], pixels) and len(colours) == len(np.unique(pixels, axis=0))
+    vectors = rng.normal(size=(rows, cols, 3)) * rng.uniform(0, 100, (rows, cols, 1))
+    for v in (vectors, vectors.astype(np.float32)):
+        assert np.array_equal(_length(v), np.linalg.norm(v, axis=-1))
     if mask.any():  # the minimum-area rectangle from each row's two ends is that of every cell
         import cv2
 
@@ -128,7 +132,10 @@ def test_the_silhouette_match_scores_all_poses_as_one_pose_at_a_time(blocks_rend
     poses = [p for c in class_models(models, world_T_camera[:3, 3], surface_z) for p in c.poses]
     rng = np.random.default_rng(0)
     base = np.argwhere(rng.random((30, 40)) < 0.7) - [15, 20]  # a ragged region, (row, col)
-    regions = np.stack([np.round(base[:, ::-1] * rng.uniform(0.8, 1.2)).astype(np.int64) for _ in poses])
+    # Scaled up to four times, some poses' regions reach beyond every template.
+    regions = np.stack([np.round(base[:, ::-1] * rng.uniform(0.8, 4.0)).astype(np.int64) for _ in poses])
+    reach = max(int(np.abs(p.templates).max()) for p in poses)
+    assert (np.abs(regions).max(axis=(1, 2)) > reach).any() and (np.abs(regions).max(axis=(1, 2)) <= reach).any()
     overlaps, yaws = best_overlaps(regions, poses)
     for pose, region, overlap, yaw in zip(poses, regions, overlaps, yaws):
         occupied = {tuple(c) for c in region}

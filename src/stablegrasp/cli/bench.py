@@ -16,8 +16,11 @@ other jobs the wall time grows, the CPU time much less.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import statistics
+import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Callable
 
@@ -151,14 +154,38 @@ def _timed(fn: Callable[[], Any]) -> tuple[tuple[float, float], Any]:
     return (time.perf_counter() - wall, time.process_time() - cpu), result
 
 
+@contextlib.contextmanager
+def one_thread() -> Iterator[None]:
+    """Every thread pool the timed code may use held to one thread for the block: OpenCV's, numpy's
+    BLAS (through threadpoolctl) and torch's where it is loaded. A goal "per image on one core" means
+    that; a pool left free also counts its idle threads' spinning as this process's CPU time."""
+    import cv2
+    from threadpoolctl import threadpool_limits
+
+    torch = sys.modules.get("torch")
+    cv2_threads, torch_threads = cv2.getNumThreads(), torch.get_num_threads() if torch else 0
+    cv2.setNumThreads(1)
+    if torch:
+        torch.set_num_threads(1)
+    try:
+        with threadpool_limits(1):
+            yield
+    finally:
+        cv2.setNumThreads(cv2_threads)
+        if torch:
+            torch.set_num_threads(torch_threads)
+
+
 REAL_FRAME = (1280, 720)  # a RealSense depth frame
 
 
 def bench_heightmap(args: argparse.Namespace) -> dict[str, Any]:
     """The heightmap of a real-size depth frame: a table 0.45 m below a camera looking straight down
-    (1.3 mm noise, the real frame's) with a 6 cm box on it, through the whole frame and through the
-    pixels that can see the box's column (``max_height_m``: capture height less the camera's minimum
-    range, as ``real run`` does). Median wall and CPU milliseconds over ``--repeats``."""
+    (1.3 mm noise, the real frame's) with a 6 cm box on it, through the whole frame, through the whole
+    frame with one return at the camera's minimum range (the widest depth range a frame can have, so
+    the most pixels the depth-range cull keeps), and through the pixels that can see the box's column
+    (``max_height_m``: capture height less the camera's minimum range, as ``real run`` does). Median
+    wall and CPU milliseconds over ``--repeats``."""
     from stablegrasp.config import load_config
     from stablegrasp.geometry.heightmap import HeightmapGrid, Intrinsics, heightmap_from_depth
 
@@ -170,12 +197,16 @@ def bench_heightmap(args: argparse.Namespace) -> dict[str, Any]:
     pose[2, 3] = c.capture_height_m
     depth = (c.capture_height_m + np.random.default_rng(args.seed).normal(0, 0.0013, REAL_FRAME[::-1])).astype(np.float32)
     depth[300:420, 560:720] -= 0.06
+    near = depth.copy()
+    near[0, 0] = c.min_range_m
     grid = HeightmapGrid(cfg.heightmap, (0.0, 0.0))
     figures: dict[str, Any] = {"objects": cfg.name, "frame": list(REAL_FRAME), "repeats": args.repeats,
                                "goal_ms": 20.0}
-    for name, top in (("whole_frame", None), ("column", c.capture_height_m - c.min_range_m)):
-        timed = [_timed(lambda: heightmap_from_depth(depth, intrinsics, pose, grid, 0.0, None, top))[0]
-                 for _ in range(args.repeats)]
+    for name, frame, top in (("whole_frame", depth, None), ("whole_frame_near_return", near, None),
+                             ("column", depth, c.capture_height_m - c.min_range_m)):
+        with one_thread():
+            timed = [_timed(lambda: heightmap_from_depth(frame, intrinsics, pose, grid, 0.0, None, top))[0]
+                     for _ in range(args.repeats)]
         figures[f"{name}_ms"] = 1e3 * statistics.median(t[0] for t in timed)
         figures[f"{name}_cpu_ms"] = 1e3 * statistics.median(t[1] for t in timed)
     return figures

@@ -44,10 +44,7 @@ def match_to_truth(truth: Sequence[ObjectState], detections: Sequence[Detection]
 
 
 def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
-    import cv2
-    import torch
-    from threadpoolctl import threadpool_limits
-
+    from stablegrasp.cli.bench import one_thread
     from stablegrasp.config import config_to_dict, load_config
     from stablegrasp.task.sim_workcell import SideView
     from stablegrasp.world.scenes import make_scene
@@ -61,36 +58,29 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
     cell = SimCell(cfg, render_side=True)
     view = SideView(cell, learned=args.classes_by == "learned")  # the empty cell, arm at home
 
-    # The goal is per image on one core: every thread pool perception's libraries keep (torch's,
-    # OpenCV's, numpy's BLAS) is held to one thread, or their idle threads' spinning counts as CPU time.
-    torch.set_num_threads(1)
-    cv2_threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    threads = threadpool_limits(1)
     errors_mm: list[float] = []
     times_ms: list[float] = []
     cpu_ms: list[float] = []  # what the wall time is when nothing else shares the core
     render_ms: list[float] = []  # the simulator's, not perception's: a real camera delivers the image
     objects = identified = missed = spurious = 0
-    for seed in seeds:
-        cell.load_scene(make_scene(cfg, seed))
-        start = time.perf_counter()
-        rgb = view.render(cell)
-        render_ms.append(1e3 * (time.perf_counter() - start))
-        start, cpu = time.perf_counter(), time.process_time()
-        detections = view.detect(rgb, cell.surface_z)
-        times_ms.append(1e3 * (time.perf_counter() - start))
-        cpu_ms.append(1e3 * (time.process_time() - cpu))
-        truth = cell.objects()
-        pairs = match_to_truth(truth, detections)
-        objects += len(truth)
-        missed += len(truth) - len(pairs)
-        spurious += len(detections) - len(pairs)
-        for i, j in pairs:
-            errors_mm.append(1e3 * float(np.linalg.norm(truth[i].pose[:2, 3] - np.array(detections[j].center_xy))))
-            identified += truth[i].class_name == detections[j].class_name
-    threads.restore_original_limits()
-    cv2.setNumThreads(cv2_threads)
+    with one_thread():  # the goal is per image on one core
+        for seed in seeds:
+            cell.load_scene(make_scene(cfg, seed))
+            start = time.perf_counter()
+            rgb = view.render(cell)
+            render_ms.append(1e3 * (time.perf_counter() - start))
+            start, cpu = time.perf_counter(), time.process_time()
+            detections = view.detect(rgb, cell.surface_z)
+            times_ms.append(1e3 * (time.perf_counter() - start))
+            cpu_ms.append(1e3 * (time.process_time() - cpu))
+            truth = cell.objects()
+            pairs = match_to_truth(truth, detections)
+            objects += len(truth)
+            missed += len(truth) - len(pairs)
+            spurious += len(detections) - len(pairs)
+            for i, j in pairs:
+                errors_mm.append(1e3 * float(np.linalg.norm(truth[i].pose[:2, 3] - np.array(detections[j].center_xy))))
+                identified += truth[i].class_name == detections[j].class_name
     return {
         "objects": cfg.name,
         "scenes": scenes,

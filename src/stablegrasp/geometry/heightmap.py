@@ -304,16 +304,51 @@ def _overlap(a: slice, b: slice) -> slice:
     return slice(start, max(start, min(a.stop, b.stop)))
 
 
-def _valid_box(depth: np.ndarray) -> tuple[slice, slice]:
+def _valid_box(depth: np.ndarray) -> tuple[tuple[slice, slice], tuple[float, float]]:
     """The smallest pixel rectangle (rows, cols) holding every valid pixel of a depth image (the
-    simulated wrist camera casts only the rays that can reach the heightmap: 6-35% of its frame)."""
-    depth = np.asarray(depth)
+    simulated wrist camera casts only the rays that can reach the heightmap: 6-35% of its frame), and
+    the nearest and farthest valid depth (metres; (0, 0) when none is valid)."""
+    depth = np.asarray(depth, dtype=np.float32)
     with np.errstate(invalid="ignore"):
         valid = (depth > 0) & (depth < np.inf)
     rows, cols = np.flatnonzero(valid.any(axis=1)), np.flatnonzero(valid.any(axis=0))
     if not len(rows):
-        return slice(0, 0), slice(0, 0)
-    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
+        return (slice(0, 0), slice(0, 0)), (0.0, 0.0)
+    near, far, _, _ = cv2.minMaxLoc(depth, valid.view(np.uint8))
+    return (slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)), (near, far)
+
+
+def column_between_depths(grid: HeightmapGrid, world_T_camera: np.ndarray, near_m: float,
+                          far_m: float) -> np.ndarray | None:
+    """The 8 world corners (8, 3) of the part of the box's column, unbounded in height, that lies
+    between depths ``near_m`` and ``far_m`` (metres along the optical axis): every point that a pixel
+    with a depth in that range can put in the box. None when the optical axis is (nearly) horizontal
+    and the column crosses every depth."""
+    axis, origin = world_T_camera[:3, 2], world_T_camera[:3, 3]
+    if abs(axis[2]) < 1e-6:
+        return None
+    (x0, x1), (y0, y1) = grid.extent
+    corners = np.array([(x, y) for x in (x0, x1) for y in (y0, y1)])
+    lateral = (corners - origin[:2]) @ axis[:2]  # depth of each vertical edge's point at the camera's height
+    heights = origin[2] + (np.array([near_m, far_m])[None, :] - lateral[:, None]) / axis[2]  # (4, 2)
+    return np.column_stack([np.repeat(corners, 2, axis=0), heights.ravel()])
+
+
+def pixels_to_read(depth: np.ndarray, intrinsics: Intrinsics, world_T_camera: np.ndarray, grid: HeightmapGrid,
+                   surface_z: float = 0.0, max_height_m: float | None = None) -> tuple[slice, slice]:
+    """The pixel rectangle (rows, cols) of a depth image that holds every valid pixel whose point
+    lands in the box: within the rectangle of valid pixels, the pixels that can see the part of the
+    box's column between the frame's nearest and farthest valid depth and, with ``max_height_m``,
+    below that height above the surface (:func:`heightmap_from_depth`)."""
+    (rows, cols), (near, far) = _valid_box(depth)
+    seen = [column_between_depths(grid, world_T_camera, near, far)]
+    if max_height_m is not None:
+        seen.append(grid.column(surface_z, surface_z + max_height_m))
+    for corners in seen:
+        if corners is not None:
+            column_rows, column_cols = pixels_seeing(corners, intrinsics, world_T_camera)
+            rows, cols = _overlap(rows, column_rows), _overlap(cols, column_cols)
+    return rows, cols
 
 
 def heightmap_from_depth(
@@ -331,15 +366,12 @@ def heightmap_from_depth(
     straight down, its height above the surface less its minimum range. Then only the pixels that can
     see the box's column up to that height are back-projected (a real 1280x720 frame: a fifth to a
     half of it); a return above it, were there one, would leave its cells unknown, never wrong.
-    Either way only the rectangle holding every valid pixel is read, and where the box's footprint
-    is a small part of it, :func:`depth_to_world` filters by x and y first. The heightmap is the
-    same as from every valid pixel's point, to the bit.
+    Either way only the pixels :func:`pixels_to_read` gives are read: those that can see the box's
+    column between the frame's nearest and farthest valid depth, within the rectangle of valid
+    pixels. Where the box's footprint is a small part of them, :func:`depth_to_world` filters by x
+    and y first. The heightmap is the same as from every valid pixel's point, to the bit.
     """
-    region = _valid_box(depth)
-    if max_height_m is not None:
-        column = pixels_seeing(grid.column(surface_z, surface_z + max_height_m), intrinsics, world_T_camera)
-        (rows, cols), (column_rows, column_cols) = region, column
-        region = _overlap(rows, column_rows), _overlap(cols, column_cols)
+    region = pixels_to_read(depth, intrinsics, world_T_camera, grid, surface_z, max_height_m)
     within = None
     if _pixel_count(pixels_seeing(grid.column(surface_z, surface_z), intrinsics, world_T_camera)) \
             < BOX_FILTER_FRACTION * _pixel_count(region):

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+import scipy.sparse
 import trimesh
 
 from stablegrasp.perception.projection import project_to_plane
@@ -191,27 +192,63 @@ def _row_ends(cells: np.ndarray) -> np.ndarray:
     return np.concatenate([np.stack([first[seen], row], 1), np.stack([last[seen], row], 1)])
 
 
+class _Templates:
+    """Every yaw's silhouette of a list of poses as one sparse matrix: row y (a pose's yaw, in pose
+    order) holds a 1 at each template cell of that yaw, as a flat index into one (pose, row, col)
+    grid of side ``2 * reach + 1`` per pose, centred on the centroid. A region's cells on that grid,
+    times the matrix, are every yaw's common cells at once."""
+
+    def __init__(self, poses: Sequence[Pose]) -> None:
+        self.poses = tuple(poses)  # held: the cache below is keyed by their ids
+        cells = np.concatenate([p.templates for p in poses])
+        self.reach = int(np.abs(cells).max())
+        self.side = 2 * self.reach + 1
+        self.yaws_per_pose = np.array([len(p.template_sizes) for p in poses])
+        sizes = np.concatenate([p.template_sizes for p in poses])
+        self.areas = np.concatenate([p.template_areas for p in poses])
+        self.scale = self.areas / np.maximum(sizes, 1)  # a yaw's area per template cell counted
+        of_pose = np.repeat(np.arange(len(poses)), [len(p.templates) for p in poses])
+        flat = (of_pose * self.side + cells[:, 1] + self.reach) * self.side + cells[:, 0] + self.reach
+        indptr = np.r_[0, np.cumsum(sizes)]
+        self.matrix = scipy.sparse.csr_array((np.ones(len(flat), np.int32), flat, indptr),
+                                             shape=(len(sizes), len(poses) * self.side**2))
+
+
+_TEMPLATES: dict[tuple[int, ...], _Templates] = {}
+TEMPLATE_CACHE = 256  # pose lists remembered: a set's groups and classes give a few dozen
+
+
+def _templates(poses: Sequence[Pose]) -> _Templates:
+    key = tuple(map(id, poses))
+    if key not in _TEMPLATES:
+        if len(_TEMPLATES) >= TEMPLATE_CACHE:
+            _TEMPLATES.clear()
+        _TEMPLATES[key] = _Templates(poses)
+    return _TEMPLATES[key]
+
+
 def best_overlaps(regions: np.ndarray, poses: Sequence[Pose]) -> tuple[np.ndarray, np.ndarray]:
     """Per pose, the largest intersection over union of a region's cells and any of the pose's yaw
     silhouettes, all relative to their centroids, and that yaw's index: ``regions`` (P, K, 2) holds
     the region's cells (col, row) as seen on each pose's plane."""
-    templates = np.concatenate([p.templates for p in poses])
-    reach = int(max(np.abs(regions).max(), np.abs(templates).max()))
-    side = 2 * reach + 1
-    # One flat (pose, row, col) grid, indexed by flat offsets: a tenth of the time of three index arrays.
-    first = np.arange(len(poses)) * side * side
-    occupied = np.zeros(len(poses) * side * side, bool)
-    occupied[(first[:, None] + (regions[..., 1] + reach) * side + regions[..., 0] + reach).ravel()] = True
-    count = occupied.reshape(len(poses), -1).sum(axis=1)
-    of_pose = np.repeat(first, [len(p.templates) for p in poses])
-    hits = np.r_[0, np.cumsum(occupied[of_pose + (templates[:, 1] + reach) * side + templates[:, 0] + reach])]
-    sizes = np.concatenate([p.template_sizes for p in poses])
-    ends = np.cumsum(sizes)
-    common = (hits[ends] - hits[ends - sizes]).astype(float)  # template cells on the region, per yaw
-    areas = np.concatenate([p.template_areas for p in poses])
-    common = common * (areas / np.maximum(sizes, 1))
-    yaws_per_pose = [len(p.template_sizes) for p in poses]
-    iou = common / (np.repeat(count, yaws_per_pose) + areas - common)
-    starts = np.r_[0, np.cumsum(yaws_per_pose)]
-    yaws = np.array([int(np.argmax(iou[a:b])) for a, b in zip(starts[:-1], starts[1:])])
-    return iou[starts[:-1] + yaws], yaws
+    t = _templates(poses)
+    reach, side = t.reach, t.side
+    inside = (np.abs(regions[..., 0]) <= reach) & (np.abs(regions[..., 1]) <= reach)  # beyond it, a cell hits none
+    of_pose = np.broadcast_to(np.arange(len(poses))[:, None], inside.shape)
+    occupied = np.zeros(len(poses) * side * side, np.int32)
+    occupied[(of_pose[inside] * side + regions[..., 1][inside] + reach) * side + regions[..., 0][inside] + reach] = 1
+    count = occupied.reshape(len(poses), -1).sum(axis=1)  # distinct cells of the region, per pose
+    if not inside.all():
+        outside = regions[~inside]
+        half = int(np.abs(outside).max())
+        wide = 2 * half + 1
+        distinct = np.unique((of_pose[~inside] * wide + outside[:, 1] + half) * wide + outside[:, 0] + half)
+        count = count + np.bincount(distinct // (wide * wide), minlength=len(poses))
+    common = (t.matrix @ occupied).astype(float) * t.scale  # template cells on the region, per yaw
+    iou = common / (np.repeat(count, t.yaws_per_pose) + t.areas - common)
+    starts = np.r_[0, np.cumsum(t.yaws_per_pose)[:-1]]
+    best = np.maximum.reduceat(iou, starts)
+    # Each pose's first yaw at its best, as np.argmax picks it, for every pose at once.
+    at_best = np.where(iou == np.repeat(best, t.yaws_per_pose), np.arange(len(iou)), len(iou))
+    yaws = np.minimum.reduceat(at_best, starts) - starts
+    return best, yaws

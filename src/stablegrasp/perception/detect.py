@@ -217,7 +217,7 @@ def _lab(rgb: np.ndarray) -> np.ndarray:
     rgb = np.asarray(rgb, np.float32)
     if rgb.size == 0:
         return rgb
-    return cv2.cvtColor(rgb.reshape(-1, 1, 3), cv2.COLOR_RGB2LAB).reshape(rgb.shape)
+    return cv2.cvtColor(_one_row(rgb), cv2.COLOR_RGB2LAB).reshape(rgb.shape)
 
 
 def colour_distance(chroma: np.ndarray, prototype: np.ndarray) -> np.ndarray:
@@ -225,7 +225,14 @@ def colour_distance(chroma: np.ndarray, prototype: np.ndarray) -> np.ndarray:
     towards white by up to ``DESATURATION`` (specular highlights add white light)."""
     towards = WHITE - prototype
     t = np.clip((chroma - prototype) @ towards / float(towards @ towards + 1e-12), 0.0, DESATURATION)
-    return np.linalg.norm(chroma - prototype - t[..., None] * towards, axis=-1)
+    return _length(chroma - prototype - t[..., None] * towards)
+
+
+def _length(vectors: np.ndarray) -> np.ndarray:
+    """Euclidean length of vectors (..., 3), as ``np.linalg.norm(vectors, axis=-1)`` gives it to
+    the bit (the same sum, in the same order), without its slow reduction over a 3-long axis."""
+    x, y, z = vectors[..., 0], vectors[..., 1], vectors[..., 2]
+    return np.sqrt(x * x + y * y + z * z)
 
 
 def _groups(classes: list[ClassModel], colours: np.ndarray | None) -> list[_Group]:
@@ -254,8 +261,8 @@ def _colour_labels(rgb: np.ndarray, background: np.ndarray, groups: list[_Group]
     rows, cols = nonzero_pixels(_packed(rgb) != _packed(background))
     changed = rows * width + cols
     differs = np.zeros(rgb.shape[:2], np.uint8)
-    differs.reshape(-1)[changed] = np.linalg.norm(_lab(pixels[changed] / 255.0) - _lab(reference[changed] / 255.0),
-                                                  axis=-1) > FOREGROUND_DELTA
+    differs.reshape(-1)[changed] = _length(_lab(pixels[changed] / 255.0) - _lab(reference[changed] / 255.0)) \
+        > FOREGROUND_DELTA
     foreground = cv2.morphologyEx(differs, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
     rows, cols = nonzero_pixels(foreground)  # colours of the foreground only: a small part of the image
     flat = rows * width + cols
@@ -264,11 +271,14 @@ def _colour_labels(rgb: np.ndarray, background: np.ndarray, groups: list[_Group]
     chroma = chromaticity(colours)
     distance = np.stack([np.min([colour_distance(chroma, c.chromaticity) for c in g.classes]
                                 if g.classes else [colour_distance(chroma, g.chromaticity)], axis=0)
-                         for g in groups], axis=-1).reshape(len(colours), len(groups))[of]
+                         for g in groups], axis=-1).reshape(len(colours), len(groups))
+    # Which group, and whether any, per distinct colour; then per pixel.
+    clipped_colour = colours.max(axis=-1, initial=0) >= CLIPPED
+    keep_colour = (distance.min(axis=-1, initial=np.inf) <= CHROMA_GATE) & ~clipped_colour
+    label_colour = np.argmin(distance, axis=-1) if len(groups) else np.zeros(len(colours), int)
     labels = np.full(foreground.shape, -1, np.int16)
-    clipped = values.max(axis=-1, initial=0) >= CLIPPED
-    keep = (distance.min(axis=-1, initial=np.inf) <= CHROMA_GATE) & ~clipped
-    labels.reshape(-1)[flat[keep]] = np.argmin(distance[keep], axis=-1)
+    clipped, keep = clipped_colour[of], keep_colour[of]
+    labels.reshape(-1)[flat[keep]] = label_colour[of[keep]]
     if clipped.any():
         # Each clipped pixel takes the label of the nearest labelled pixel (a Voronoi labelling), found
         # in the foreground's bounding box, which holds every labelled pixel, and a rim for the
@@ -310,7 +320,13 @@ def _packed(rgb: np.ndarray) -> np.ndarray:
     rgb = np.ascontiguousarray(rgb)
     if rgb.size == 0:
         return np.zeros(rgb.shape[:-1], np.uint32)
-    return cv2.cvtColor(rgb.reshape(-1, 1, 3), cv2.COLOR_RGB2RGBA).view(np.uint32).reshape(rgb.shape[:-1])
+    return cv2.cvtColor(_one_row(rgb), cv2.COLOR_RGB2RGBA).view(np.uint32).reshape(rgb.shape[:-1])
+
+
+def _one_row(pixels: np.ndarray) -> np.ndarray:
+    """Pixels (..., 3) as an image of one row (1, N, 3): OpenCV converts an image row by row, and
+    the same pixels as one column of N rows take thirty times as long."""
+    return pixels.reshape(1, -1, 3)
 
 
 def _instances(top: np.ndarray, corner: np.ndarray, group: _Group) -> list[np.ndarray]:

@@ -96,14 +96,19 @@ def image_pixels(objects: list[np.ndarray], grid: PlaneGrid, image_from_grid: np
                  pixels: tuple[np.ndarray, np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per object (its top-down cells (col, row) on ``grid``, which no other object's share): the
     (rows, cols) of the image ``pixels`` (rows, cols) that fall on its cells."""
+    if not objects:
+        return []
     v, u = pixels
     grid_from_image = np.linalg.inv(image_from_grid)
     p = grid_from_image @ np.stack([u + 0.0, v + 0.0, np.ones(len(u))])
     col, row = np.floor(p[0] / p[2]).astype(int), np.floor(p[1] / p[2]).astype(int)
-    owner = np.full((grid.cells, grid.cells), -1)
+    # Owners on the window of the grid that holds every object's cells, not the whole grid.
+    every = np.concatenate(objects).astype(int)
+    (col0, row0), (col1, row1) = every.min(axis=0), every.max(axis=0) + 1
+    owner = np.full((row1 - row0, col1 - col0), -1)
     for k, cells in enumerate(objects):
-        owner[cells[:, 1].astype(int), cells[:, 0].astype(int)] = k
-    ok = (col >= 0) & (col < grid.cells) & (row >= 0) & (row < grid.cells)
+        owner[cells[:, 1].astype(int) - row0, cells[:, 0].astype(int) - col0] = k
+    ok = (col >= col0) & (col < col1) & (row >= row0) & (row < row1)
     of = np.full(len(u), -1)
-    of[ok] = owner[row[ok], col[ok]]
+    of[ok] = owner[row[ok] - row0, col[ok] - col0]
     return [(v[of == k], u[of == k]) for k in range(len(objects))]
