@@ -247,4 +247,5 @@ def test_bench_heightmap_times_a_real_frame_whole_and_cropped(tmp_path):
     out = tmp_path / "hm.json"
     assert main(["bench", "heightmap", "--objects", "teeth", "--repeats", "1", "--json", str(out)]) == 0
     figures = json.loads(out.read_text())
-    assert figures["frame"] == [1280, 720] and all(figures[f"{name}_ms"] > 0 for name in ("whole_frame", "whole_frame_near_return", "column"))
+    assert figures["frame"] == [1280, 720]
+    assert all(figures[f"{name}_ms"] > 0 for name in ("whole_frame", "whole_frame_near_return", "column"))
