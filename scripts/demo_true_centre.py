@@ -25,17 +25,45 @@ import dataclasses
 import json
 from pathlib import Path
 
+from typing import Any, NamedTuple
+
 import numpy as np
 
 
-def pursue(objects: str, seed: int, policy: str, truth: bool) -> dict:
+class Pursuit(NamedTuple):
+    """The demo's planner on one scene, before it pursues: the simulator, the planner, the target
+    perception chose first (the demo's default order), the simulated objects before that first look,
+    and the id of the one nearest the target's centre."""
+
+    sim: Any
+    planner: Any
+    target: Any
+    at_start: list
+    true_id: int
+
+
+def demo_pursuit(objects: str, seed: int, policy: str, planner_class: type) -> Pursuit:
+    """A :class:`Pursuit` with the demo's task planner of class ``planner_class`` (a TaskPlanner)."""
     from stablegrasp.config import load_config
-    from stablegrasp.perception.detect import Detection
     from stablegrasp.policy.agent import Agent, resolve_policy
-    from stablegrasp.task.planner import TaskPlanner
     from stablegrasp.task.sim_workcell import SimWorkcell
     from stablegrasp.world.scenes import make_scene
     from stablegrasp.world.sim import SimCell
+
+    cfg = load_config(objects)
+    agent = Agent.load(resolve_policy(policy, cfg.name, "ours"), cfg)
+    sim = SimCell(cfg, render_side=True)
+    cell = SimWorkcell(sim, make_scene(cfg, seed, "clutter"))
+    planner = planner_class(cell, agent, cfg, log=lambda _: None)
+    at_start = sim.objects()
+    target = planner.order(planner.look(), None)[0]
+    true_id = at_start[int(np.argmin([np.hypot(*(o.pose[:2, 3] - target.center_xy)) for o in at_start]))].id
+    return Pursuit(sim, planner, target, at_start, true_id)
+
+
+def pursue(objects: str, seed: int, policy: str, truth: bool) -> dict:
+    from stablegrasp.perception.detect import Detection
+    from stablegrasp.task.planner import TaskPlanner
 
     class Planner(TaskPlanner):
         """The planner, looking up the target where ``locate`` says (after perception's look)."""
@@ -49,14 +77,7 @@ def pursue(objects: str, seed: int, policy: str, truth: bool) -> dict:
         def _find(self, target_id: int, taken: bool = False) -> tuple[float, float] | None:
             return locate(super()._find(target_id, taken), target_id)
 
-    cfg = load_config(objects)
-    agent = Agent.load(resolve_policy(policy, cfg.name, "ours"), cfg)
-    sim = SimCell(cfg, render_side=True)
-    cell = SimWorkcell(sim, make_scene(cfg, seed, "clutter"))
-    planner = Planner(cell, agent, cfg, log=lambda _: None)
-    at_start = sim.objects()
-    target = planner.order(planner.look(), None)[0]
-    true_id = at_start[int(np.argmin([np.hypot(*(o.pose[:2, 3] - target.center_xy)) for o in at_start]))].id
+    sim, planner, target, at_start, true_id = demo_pursuit(objects, seed, policy, Planner)
 
     def true_xy() -> tuple[float, float] | None:
         now = {o.id: o for o in sim.objects()}.get(true_id)

@@ -34,13 +34,10 @@ FAR_MM = 30.0  # a target carried this far is carried past its neighbours (teeth
 
 
 def record(objects: str, seed: int, policy: str, out: Path) -> None:
-    from stablegrasp.config import load_config
+    from demo_true_centre import demo_pursuit  # this folder's: the demo's planner on one scene
+
     from stablegrasp.perception.detect import Detection
-    from stablegrasp.policy.agent import Agent, resolve_policy
     from stablegrasp.task.planner import TaskPlanner
-    from stablegrasp.task.sim_workcell import SimWorkcell
-    from stablegrasp.world.scenes import make_scene
-    from stablegrasp.world.sim import SimCell
 
     looks: list[dict] = []
     crops: list[np.ndarray] = []
@@ -58,19 +55,12 @@ def record(objects: str, seed: int, policy: str, out: Path) -> None:
                           "detections": [{"class": d.class_name, "xy": list(d.center_xy), "pixels": d.pixel_mask_area,
                                           "area_m2": d.area_m2, "shape_distance": d.shape_distance} for d in seen],
                           "truth": [{"id": o.id, "class": o.class_name, "xy": [float(o.pose[0, 3]), float(o.pose[1, 3])]}
-                                    for o in sim.objects()]})
+                                    for o in self.cell.sim.objects()]})
             crops.extend(d.crop for d in seen if d.crop is not None)
             acted[0] = None
             return self.tracker.update(seen, taken)
 
-    cfg = load_config(objects)
-    agent = Agent.load(resolve_policy(policy, cfg.name, "ours"), cfg)
-    sim = SimCell(cfg, render_side=True)
-    cell = SimWorkcell(sim, make_scene(cfg, seed, "clutter"))
-    planner = Recorder(cell, agent, cfg, log=lambda _: None)
-    at_start = sim.objects()
-    target = planner.order(planner.look(), None)[0]
-    true_id = at_start[int(np.argmin([np.hypot(*(o.pose[:2, 3] - target.center_xy)) for o in at_start]))].id
+    sim, planner, target, _, true_id = demo_pursuit(objects, seed, policy, Recorder)
     report = planner.pursue(target)
     (out / f"looks_{seed}.json").write_text(json.dumps({
         "objects": objects, "seed": seed, "target_id": true_id, "claimed": report.success,

@@ -371,6 +371,7 @@ def heightmap_from_depth(
     pixels. Where the box's footprint is a small part of them, :func:`depth_to_world` filters by x
     and y first. The heightmap is the same as from every valid pixel's point, to the bit.
     """
+    depth = np.asarray(depth, dtype=np.float32)  # once: both readers below work in float32
     region = pixels_to_read(depth, intrinsics, world_T_camera, grid, surface_z, max_height_m)
     within = None
     if _pixel_count(pixels_seeing(grid.column(surface_z, surface_z), intrinsics, world_T_camera)) \
