@@ -68,10 +68,15 @@ def record(objects: str, seed: int, policy: str, out: Path) -> None:
     np.savez_compressed(out / f"crops_{seed}.npz", crops=np.array(crops).reshape(-1, *(crops[0].shape if crops else (0,))))
 
 
-def replay(folder: Path) -> dict:
+def replay(folder: Path, make_tracker=None, seeds=None) -> dict:
+    """The replay's outcomes over the recordings in ``folder`` (those of ``seeds`` only, when given);
+    ``make_tracker(stroke_m)``: a fresh tracker to measure (by default the planner's,
+    ``Tracker.for_push``). The detections carry their recorded crops."""
     from stablegrasp.config import load_config
     from stablegrasp.perception.detect import Detection
     from stablegrasp.perception.tracking import Tracker
+
+    make_tracker = make_tracker or Tracker.for_push
 
     outcomes: dict[str, int] = {k: 0 for k in ("kept", "moved_to_neighbour", "dropped", "ended", "false_continuation")}
     per_seed: dict[int, list[dict]] = {}
@@ -79,13 +84,18 @@ def replay(folder: Path) -> dict:
     objects, confirmed = None, 0
     for path in sorted(folder.glob("looks_*.json"), key=lambda p: int(p.stem.split("_")[1])):
         run = json.loads(path.read_text())
+        if seeds is not None and run["seed"] not in seeds:
+            continue
         objects = run["objects"]
         stroke = load_config(objects).primitive.push_length_m
         looks = run["looks"]
+        crops = looks_crops(path, looks)
 
-        def detections(look: dict) -> list[Detection]:
-            return [Detection(-1, d["class"], tuple(d["xy"]), d["pixels"], d["area_m2"], d["shape_distance"])
-                    for d in look["detections"]]
+        def detections(n: int) -> list[Detection]:
+            """Look n's detections, before tracking."""
+            mine = crops[n]
+            return [Detection(-1, d["class"], tuple(d["xy"]), d["pixels"], d["area_m2"], d["shape_distance"],
+                              crop=None if mine is None else mine[i]) for i, d in enumerate(looks[n]["detections"])]
 
         def target_at(look: dict, found: list[Detection]) -> int | None:
             where = next((t["xy"] for t in look["truth"] if t["id"] == run["target_id"]), None)
@@ -95,15 +105,15 @@ def replay(folder: Path) -> dict:
             return int(np.argmin(mm)) if min(mm) < SEEN_MM else None
 
         seed_outcomes = []
-        for before, after in zip(looks[:-1], looks[1:]):
-            first = detections(before)
+        for n, (before, after) in enumerate(zip(looks[:-1], looks[1:])):
+            first = detections(n)
             k = target_at(before, first)
             if k is None:
                 continue
-            tracker = Tracker(gate_m=stroke + 0.03, reach_m=2 * stroke + 0.03)  # the planner's gates
+            tracker = make_tracker(stroke)
             tracked = tracker.update(first)
             track = tracked[k].id
-            second = tracker.update(detections(after), after["taken"])
+            second = tracker.update(detections(n + 1), after["taken"])
             j = target_at(after, second)
             on = next((i for i, d in enumerate(second) if d.id == track), None)
             if j is not None:
@@ -125,6 +135,18 @@ def replay(folder: Path) -> dict:
     return {"objects": objects, "seen_mm": SEEN_MM, "recorded_runs": len(per_seed),
             "recorded_confirmed_successes": confirmed, "transitions": sum(outcomes.values()), "outcomes": outcomes,
             "by_action": by_action, "per_seed": per_seed}
+
+
+def looks_crops(path: Path, looks: list[dict]) -> list[np.ndarray | None]:
+    """Per look of the recording ``looks_SEED.json``, its detections' crops (from ``crops_SEED.npz``),
+    or None for every look where the recording has no crop for each detection."""
+    file = path.with_name(path.name.replace("looks_", "crops_").replace(".json", ".npz"))
+    crops = np.load(file)["crops"] if file.is_file() else np.zeros((0,))
+    counts = [len(look["detections"]) for look in looks]
+    if len(crops) != sum(counts):
+        return [None] * len(looks)
+    edges = np.cumsum([0, *counts])
+    return [crops[a:b] for a, b in zip(edges[:-1], edges[1:])]
 
 
 def main() -> None:

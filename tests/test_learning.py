@@ -238,6 +238,43 @@ def test_greedy_curve_points_and_stop_at_convergence(cfg, tmp_path):
         Trainer(cfg, TrainSettings(eval_every=3), tmp_path)
 
 
+def test_the_convergence_rule_waits_for_its_floor(cfg, tmp_path):
+    settings = TrainSettings(method=Method("ours"), steps=40, seed=2, eval_every=3, until_converged=True, min_steps=20)
+    t = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r), greedy_eval=lambda agent: _point(0.8))
+    t.run(progress=False)
+    # The points agree from step 15 on, as above; the run goes on to its floor and ends there, with
+    # the final policy's point.
+    assert [p["step"] for p in t.progress.curve][-3:] == [15, 18, 20] and t.progress.step == 20
+    with pytest.raises(ValueError, match="min_steps"):
+        Trainer(cfg, TrainSettings(eval_every=3, min_steps=20), tmp_path, greedy_eval=lambda agent: _point(0.8))
+
+
+def test_the_best_greedy_point_after_phase_1_keeps_its_policy(cfg, tmp_path):
+    # Points at 3 and 6 are phase 1's (it ends at 6) and do not count, however high.
+    scores = iter([0.9, 0.5, 0.8, 0.95, 0.6, 0.7, 0.7])
+    seen = []
+
+    def greedy_eval(agent):
+        seen.append({k: v.clone() for k, v in agent.nets.state_dict().items()})
+        return _point(next(scores))
+
+    settings = TrainSettings(method=Method("ours"), steps=21, seed=2, eval_every=3)
+    t = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r), greedy_eval=greedy_eval)
+    t.run(progress=False)
+    assert json.loads((tmp_path / "greedy_curve.json").read_text())["best_step"] == 12 == t.best_step()
+
+    def weights(name):
+        return torch.load(tmp_path / name, weights_only=True)["state_dict"]
+
+    best = weights("best_weights.pt")
+    assert all(torch.equal(best[k], seen[3][k]) for k in best)  # the fourth point, at step 12
+    assert not all(torch.equal(best[k], weights("weights.pt")[k]) for k in best)  # training went on
+    (tmp_path / "best_weights.pt").write_bytes(b"a later point's, lost with the kill")
+    resumed = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r), greedy_eval=greedy_eval)
+    resumed.restore()
+    assert all(torch.equal(weights("best_weights.pt")[k], best[k]) for k in best)
+
+
 def test_greedy_curve_without_convergence_ends_with_the_final_policy(cfg, tmp_path):
     settings = TrainSettings(method=Method("vpg"), steps=7, seed=2, eval_every=3)
     t = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r), greedy_eval=lambda agent: _point(0.5))
@@ -252,6 +289,10 @@ def test_train_command_refuses_a_greedy_curve_that_makes_no_sense(tmp_path, caps
     assert main(base + ["--eval-every", "-5"]) == 2
     assert main(base + ["--eval-every", "10", "--eval-episodes", "0"]) == 2
     assert "--eval-episodes" in capsys.readouterr().err
+    assert main(base + ["--eval-every", "10", "--min-steps", "500"]) == 2
+    assert "--min-steps is the floor of --until-converged" in capsys.readouterr().err
+    assert main(base + ["--eval-every", "10", "--until-converged", "--min-steps", "4000", "--steps", "3000"]) == 2
+    assert "--min-steps must be 0..3000, not 4000" in capsys.readouterr().err
 
 
 def test_a_killed_run_leaves_nothing_that_resume_cannot_mend(cfg, tmp_path):

@@ -2,14 +2,14 @@
 
     stablegrasp benchmark --out DIR [--objects SET ...] [--variants ours vpg ...] [--steps N]
                           [--episodes N] [--seed S] [--workers N] [--ray-address HOST:PORT]
-                          [--eval-every N [--eval-episodes M] [--until-converged]]
+                          [--eval-every N [--eval-episodes M] [--until-converged [--min-steps N]]]
 
 Every (set, variant) run trains and then evaluates as one Ray task of one CPU, ``--workers`` of them
 at a time (default: one per CPU of this machine, or of the cluster at ``--ray-address``, where
 ``--out`` must be on a filesystem every node shares); ``--workers 0`` runs them one after another in
 this process, with progress bars. Resumable: run it again with the same arguments after a kill and
 it continues. ``--eval-every`` gives every run a greedy curve (``stablegrasp train --eval-every``), and
-``--until-converged`` trains each until that curve converges, ``--steps`` being the cap. See :mod:`stablegrasp.evaluation.benchmark` for what it writes.
+``--until-converged`` trains each until that curve converges, ``--steps`` being the cap and ``--min-steps`` the floor. See :mod:`stablegrasp.evaluation.benchmark` for what it writes.
 """
 
 from __future__ import annotations
@@ -42,6 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--eval-episodes", type=int, default=50, metavar="M", help="scenes per greedy-curve point (default 50)")
     p.add_argument("--until-converged", action="store_true",
                    help="train each run until its greedy curve converges (--steps is the cap)")
+    p.add_argument("--min-steps", type=int, default=0, metavar="N",
+                   help="with --until-converged: never stop before N actions (default 0)")
     p.add_argument("--case-trials", type=int, default=30, metavar="T",
                    help="blocks: evaluate each run on Xu et al.'s ten cases, T perturbed trials a case (default 30; 0: not)")
     p.add_argument("--quick", action="store_true",
@@ -75,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
         evaluation_seeds(0, args.episodes)
     except ValueError as exc:
         raise UserError(f"--episodes {args.episodes}: {exc}") from None
-    check_greedy_curve(args.eval_every, args.eval_episodes, args.until_converged)
+    check_greedy_curve(args.eval_every, args.eval_episodes, args.until_converged, args.min_steps, args.steps)
     check_range("--case-trials", args.case_trials, 0, CASE_TRIAL_SEEDS)
     from stablegrasp.storage import check_output
 
@@ -87,7 +89,8 @@ def run(args: argparse.Namespace) -> int:
     out = args.out.resolve() if args.ray_address else args.out
     bench = partial(run_benchmark, configs, variants, out, steps=args.steps, episodes=args.episodes,
                     seed=args.seed, progress=not args.quiet, case_trials=args.case_trials, eval_every=args.eval_every,
-                    eval_episodes=args.eval_episodes, until_converged=args.until_converged)
+                    eval_episodes=args.eval_episodes, until_converged=args.until_converged,
+                    min_steps=args.min_steps)
     if args.workers == 0:
         torch.set_num_threads(1 if len(configs) * len(variants) > 1 else 2)
         bench(workers=0)

@@ -24,10 +24,14 @@ def check_budget(steps: int, seed: int) -> None:
     check_seed(seed)
 
 
-def check_greedy_curve(eval_every: int, episodes: int, until_converged: bool) -> None:
-    """A greedy curve's settings (train and benchmark)."""
+def check_greedy_curve(eval_every: int, episodes: int, until_converged: bool, min_steps: int = 0,
+                       steps: int = MAX_STEPS) -> None:
+    """A greedy curve's settings and the convergence rule's floor (train and benchmark)."""
     if eval_every < 0:
         raise UserError(f"--eval-every must be >= 0 actions, not {eval_every}")
     check_range("--eval-episodes", episodes, 1, 10_000)
     if until_converged and eval_every == 0:
         raise UserError("--until-converged needs a greedy curve: give --eval-every N")
+    if min_steps and not until_converged:
+        raise UserError("--min-steps is the floor of --until-converged: give both")
+    check_range("--min-steps", min_steps, 0, steps)

@@ -3,7 +3,7 @@
     stablegrasp train --objects SET --method {ours,vpg} [--no-entropy-gate] [--no-action-prior]
                       [--no-stability-reward] [--two-phase] [--steps N] [--seed S] --out RUN_DIR [--resume]
                       [--depth-noise {l515,d435}] [--workers N [--ray-address HOST:PORT]]
-                      [--device {auto,cpu,cuda}] [--eval-every N [--eval-episodes M] [--until-converged]]
+                      [--device {auto,cpu,cuda}] [--eval-every N [--eval-episodes M] [--until-converged [--min-steps N]]]
 
 Writes into RUN_DIR: settings.json, actions.jsonl, checkpoint.pt, weights.pt (usable as
 ``--policy RUN_DIR``), learning_curves.png. See :mod:`stablegrasp.learning.trainer`.
@@ -14,7 +14,8 @@ learns (:mod:`stablegrasp.learning.actors`); 0, the default, acts in this proces
 ``--device`` is the learner's (actors act on their CPU): auto takes CUDA when there is one.
 ``--eval-every N`` draws the greedy curve: every N actions the learner evaluates the greedy policy on
 the same M fixed scenes (greedy_curve.json, greedy_curve.png); ``--until-converged`` stops the run
-when its last three points agree within their 95% intervals, ``--steps`` being the cap.
+when its last three points agree within their 95% intervals, ``--steps`` being the cap and
+``--min-steps`` the floor before which it never stops.
 """
 
 from __future__ import annotations
@@ -52,6 +53,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--eval-episodes", type=int, default=50, metavar="M", help="scenes per greedy-curve point (default 50)")
     p.add_argument("--until-converged", action="store_true",
                    help="stop when the last three greedy-curve points agree (--steps is the cap)")
+    p.add_argument("--min-steps", type=int, default=0, metavar="N",
+                   help="with --until-converged: never stop before N actions (default 0)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -68,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     method = Method.from_flags(args.method, no_entropy_gate=args.no_entropy_gate, no_action_prior=args.no_action_prior,
                                no_stability_reward=args.no_stability_reward,
                                no_prior_exploration=args.no_prior_exploration, two_phase=args.two_phase)
-    check_greedy_curve(args.eval_every, args.eval_episodes, args.until_converged)
+    check_greedy_curve(args.eval_every, args.eval_episodes, args.until_converged, args.min_steps, args.steps)
     from stablegrasp.cluster import check_workers
 
     check_workers(args.workers, args.ray_address)
@@ -83,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
         eval_every=args.eval_every,
         eval_episodes=args.eval_episodes,
         until_converged=args.until_converged,
+        min_steps=args.min_steps,
     )
     out: Path = args.out
     check_run_directory(out, args.resume)

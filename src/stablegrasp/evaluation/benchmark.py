@@ -60,7 +60,7 @@ from stablegrasp.world.env import GRASP_OUTCOMES
 
 def train_variant(cfg: ObjectSetConfig, variant: Method, steps: int, seed: int, run_dir: Path, progress: bool,
                   make_env: EnvFactory | None = None, *, eval_every: int = 0, eval_episodes: int = 50,
-                  until_converged: bool = False) -> bool:
+                  until_converged: bool = False, min_steps: int = 0) -> bool:
     """Train (or resume) one variant's run to ``steps`` actions (or to convergence of its greedy curve,
     :mod:`stablegrasp.learning.trainer`); False when it had finished already."""
     settings = TrainSettings(
@@ -70,6 +70,7 @@ def train_variant(cfg: ObjectSetConfig, variant: Method, steps: int, seed: int, 
         eval_every=eval_every,
         eval_episodes=eval_episodes,
         until_converged=until_converged,
+        min_steps=min_steps,
     )
     run_dir.mkdir(parents=True, exist_ok=True)
     greedy_eval = greedy_curve_evaluator(cfg, eval_episodes, make_env=make_env) if eval_every else None
@@ -90,7 +91,7 @@ def run_variant(cfg: ObjectSetConfig, variant: Method, out: Path, *, steps: int,
     """One job: train (or resume) a variant's run, evaluate it unless its evaluation is current (and,
     for blocks with ``case_trials``, on Xu et al.'s cases); its row of the table (:func:`summarise_run`).
     ``make_env(cfg, reward)``: tests' env over a fake cell; ``curve``: the greedy curve's settings
-    (``eval_every``, ``eval_episodes``, ``until_converged``)."""
+    (``eval_every``, ``eval_episodes``, ``until_converged``, ``min_steps``)."""
     run_dir = out / cfg.name / variant.variant
     print(f"== {cfg.name} / {variant.variant}: training to {steps} actions in {run_dir}", flush=True)
     trained = train_variant(cfg, variant, steps, seed, run_dir, progress, make_env, **curve)

@@ -91,6 +91,12 @@ def intervals_agree(points: Sequence[dict], window: int = CONVERGED_POINTS) -> b
     return True
 
 
+def curve_score(point: dict) -> float:
+    """A greedy point's score for choosing a run's best weights: target plus grasp success (0 where
+    no grasp was made), the issue's two measures weighted alike."""
+    return float(point["target_success"]) + float(point.get("grasp_success") or 0.0)
+
+
 def plot_greedy_curve(points: Sequence[dict], path: Path, *, title: str = "",
                       phase2_start: int | None = None) -> None:
     """Save a PNG: greedy target and grasp success against training actions, with 95% interval bands."""

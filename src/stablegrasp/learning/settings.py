@@ -27,6 +27,7 @@ class TrainSettings:
     eval_every: int = 0  # actions between greedy-curve points; 0: no greedy curve
     eval_episodes: int = 50  # scenes of each greedy-curve point
     until_converged: bool = False  # stop when the greedy curve has converged (steps is the cap)
+    min_steps: int = 0  # with until_converged: never stop before this many actions
 
 
 def resolved_settings(cfg: ObjectSetConfig, settings: TrainSettings) -> dict[str, Any]:

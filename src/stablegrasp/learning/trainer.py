@@ -43,13 +43,18 @@ Greedy curve (``eval_every`` > 0): every ``eval_every`` actions, and after the l
 evaluates the greedy policy as it stands on the same ``eval_episodes`` fixed scenes (a seed range no
 other run uses; the evaluator is the caller's, :func:`stablegrasp.evaluation.evaluate.greedy_curve_evaluator`)
 and records target and grasp success with their 95% intervals. ``until_converged`` ends the run once
-the last three points after phase 2 began agree within their intervals (:func:`stablegrasp.learning.curves.intervals_agree`);
-``steps`` is then the cap.
+the last three points after phase 2 began agree within their intervals (:func:`stablegrasp.learning.curves.intervals_agree`),
+but not before ``min_steps`` actions; ``steps`` is then the cap. Three points with 100-episode intervals
+(about ±9 points) can agree on a plateau that a longer run climbs off: a floor is the rule's guard.
+The policy at the best point after phase 2 began (target plus grasp success,
+:func:`stablegrasp.learning.curves.curve_score`) is kept as ``best_weights.pt``: the curve's scenes are
+a validation set, disjoint from the evaluation's, and a run's last weights can land on a dip.
 
 Run directory: settings.json, actions.jsonl (one line per action), checkpoint.pt (atomic: at the
 start, at the first episode end after every ``checkpoint_every`` actions, on Ctrl-C and at the end),
 weights.pt (the policy of the newest checkpoint, rewritten on resume), learning_curves.png; with a
-greedy curve, greedy_curve.json and greedy_curve.png. A resumed run keeps the step count, ε, replay,
+greedy curve, greedy_curve.json (with ``best_step``), greedy_curve.png and best_weights.pt (rewritten
+from the checkpoint on resume). A resumed run keeps the step count, ε, replay,
 each rollout's next episode and the log up to the checkpoint (trimmed atomically; a line cut off by a
 kill is dropped with a warning); an episode that was under way at the checkpoint is not continued
 (its rollout starts its next one). Temporary files a kill left mid-write are removed at the next start.
@@ -70,7 +75,7 @@ import torch.nn.functional as F
 
 from stablegrasp.config import ObjectSetConfig
 from stablegrasp.learning.checkpoint import load_checkpoint, save_checkpoint
-from stablegrasp.learning.curves import intervals_agree, plot_greedy_curve, plot_learning_curves
+from stablegrasp.learning.curves import curve_score, intervals_agree, plot_greedy_curve, plot_learning_curves
 from stablegrasp.learning.progress import Progress, StepTimes, progress_bar, truncate_log
 from stablegrasp.learning.replay import ReplayBuffer
 from stablegrasp.learning.rollout import Rollout, Transition
@@ -81,6 +86,7 @@ from stablegrasp.storage import remove_stale_temporaries, write_json
 from stablegrasp.world.env import GraspEnv
 
 PROGRESS_WINDOW = 50  # episodes and grasps of the progress bar's rolling success rates
+BEST_WEIGHTS = "best_weights.pt"  # the policy of the best greedy point after phase 2 began
 
 
 class ActionSource(Protocol):
@@ -126,6 +132,8 @@ class Trainer:
             raise ValueError("settings.eval_every needs a greedy_eval")
         if settings.until_converged and settings.eval_every <= 0:
             raise ValueError("settings.until_converged needs settings.eval_every > 0")
+        if settings.min_steps and not settings.until_converged:
+            raise ValueError("settings.min_steps is the floor of until_converged")
         self.cfg, self.settings, self.out = cfg, settings, Path(out_dir)
         self.greedy_eval = greedy_eval
         self.resolved = resolved_settings(cfg, settings)
@@ -147,6 +155,7 @@ class Trainer:
         self.arrivals: list[float] = []  # perf_counter when each action of this process reached the learner
         self.last_checkpoint_step = 0
         self.source: ActionSource | None = None
+        self.best_nets: dict[str, torch.Tensor] | None = None  # the networks at the best greedy point
 
     # -- the loop ------------------------------------------------------------------------------------
 
@@ -187,22 +196,38 @@ class Trainer:
                              title=self._title(), phase2_start=self.progress.phase2_start_step)
 
     def converged(self) -> bool:
-        """Whether the run asked to stop at convergence and its greedy curve has converged."""
-        return self.settings.until_converged and self.curve_converged()
+        """Whether the run asked to stop at convergence, has passed its floor, and its greedy curve has converged."""
+        return (self.settings.until_converged and self.progress.step >= self.settings.min_steps
+                and self.curve_converged())
 
     def curve_converged(self) -> bool:
         """Whether the greedy curve's last points agree, counting only points after phase 2 began: in
         phase 1 the push network has not trained, and a curve that agreed there would stop a run
         before it ever trained in clutter."""
+        return intervals_agree(self._phase2_points())
+
+    def best_step(self) -> int | None:
+        """The step of the best greedy point after phase 2 began (:func:`curve_score`; the later of
+        equals), whose policy is ``best_weights.pt``; None before there is one."""
+        points = self._phase2_points()
+        if not points:
+            return None
+        best = max(curve_score(p) for p in points)
+        return int([p["step"] for p in points if curve_score(p) == best][-1])
+
+    def _phase2_points(self) -> list[dict]:
         start = self.progress.phase2_start_step
-        return start is not None and intervals_agree([p for p in self.progress.curve if p["step"] > start])
+        return [] if start is None else [p for p in self.progress.curve if p["step"] > start]
 
     def _greedy_point(self) -> None:
         """Evaluate the greedy policy as it stands; keep and draw the point."""
         # (greedy_eval is None only with eval_every 0, when no point is drawn: __init__ checks; hence the ignore)
         self.progress.curve.append({"step": self.progress.step, **self.greedy_eval(self.agent)})  # type: ignore[misc]
+        if self.best_step() == self.progress.step:  # the best point so far: keep this policy
+            self.best_nets = {k: v.detach().cpu().clone() for k, v in self.agent.nets.state_dict().items()}
+            self.agent.save(self.out / BEST_WEIGHTS)
         write_json(self.out / "greedy_curve.json", {"points": self.progress.curve, "converged": self.curve_converged(),
-                                                    "eval_every": self.settings.eval_every})
+                                                    "best_step": self.best_step(), "eval_every": self.settings.eval_every})
         plot_greedy_curve(self.progress.curve, self.out / "greedy_curve.png", title=self._title(),
                           phase2_start=self.progress.phase2_start_step)
 
@@ -351,6 +376,7 @@ class Trainer:
             "optimiser": self.optimiser.state_dict(),
             "replay": self.replay.state_dict(),
             **self.progress.state_dict(),
+            "best_nets": self.best_nets,
             "rng": {
                 "replay": self.rng.bit_generator.state,
                 "agent": self.agent.rng.bit_generator.state,
@@ -379,5 +405,9 @@ class Trainer:
         random.setstate((py[-2], tuple(py[:-2]), py[-1]))
         self.last_checkpoint_step = self.progress.step
         truncate_log(self.out / "actions.jsonl", self.progress.step)
-        # A kill between the checkpoint and the weights file leaves weights older than the checkpoint.
+        # A kill between the checkpoint and the weights file leaves weights older than the checkpoint,
+        # and a greedy point after the checkpoint may have written best weights the curve no longer has.
         self.agent.save(self.out / "weights.pt")
+        self.best_nets = state.get("best_nets")  # checkpoints from before 0.8.5 hold none
+        if self.best_nets is not None:
+            self.agent.save(self.out / BEST_WEIGHTS, state_dict=self.best_nets)

@@ -50,14 +50,20 @@ class Tracker:
         self._known: list[Detection] = []
         self._next_id = 0
 
+    @classmethod
+    def for_push(cls, stroke_m: float) -> Tracker:
+        """The task planner's tracker for a push stroke of ``stroke_m``: a push may carry an object a
+        whole stroke away between two looks, and one object rolling or sliding on after the stroke (a
+        can pushed 13 cm by a 10 cm stroke) another stroke beyond."""
+        return cls(gate_m=stroke_m + 0.03, reach_m=2 * stroke_m + 0.03)
+
     def update(self, detections: Sequence[Detection], taken: bool = False) -> list[Detection]:
         """The detections of a new image with the ids of the objects they continue; ``taken``: an
         object was taken off the work surface since the last image."""
         old = self._known
-        changed = np.array([[a.class_name != b.class_name for b in detections] for a in old], float)
         pairs = match(np.array([d.center_xy for d in old]).reshape(-1, 2),
                       np.array([d.center_xy for d in detections]).reshape(-1, 2), self.gate_m,
-                      CLASS_CHANGE_M * changed.reshape(len(old), len(detections)))
+                      self.pair_cost(old, detections))
         gone = sorted(set(range(len(old))) - {i for i, _ in pairs})
         new = sorted(set(range(len(detections))) - {j for _, j in pairs})
         if not taken and len(gone) == 1 and len(new) == 1 and np.hypot(
@@ -73,3 +79,9 @@ class Tracker:
         self._known = tracked
         self._next_id = max([self._next_id, *(d.id + 1 for d in tracked)])
         return tracked
+
+    def pair_cost(self, old: Sequence[Detection], new: Sequence[Detection]) -> np.ndarray:
+        """What pairing each known object with each new detection costs beyond their distance,
+        (len(old), len(new)) metres: CLASS_CHANGE_M where the class changed."""
+        changed = np.array([[a.class_name != b.class_name for b in new] for a in old], float)
+        return CLASS_CHANGE_M * changed.reshape(len(old), len(new))

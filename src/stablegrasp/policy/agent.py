@@ -183,9 +183,11 @@ class Agent:
             "network_width": NETWORK_WIDTH,
         }
 
-    def save(self, path: Path) -> None:
-        """Write the weights file atomically (a reader never sees half a file)."""
-        state = {k: v.cpu() for k, v in self.nets.state_dict().items()}  # readable without the learner's GPU
+    def save(self, path: Path, state_dict: dict[str, torch.Tensor] | None = None) -> None:
+        """Write the weights file atomically (a reader never sees half a file); ``state_dict``: these
+        networks' weights in place of the agent's own (a training run's best greedy point)."""
+        nets = self.nets.state_dict() if state_dict is None else state_dict
+        state = {k: v.cpu() for k, v in nets.items()}  # readable without the learner's GPU
         atomic_torch_save({**self.metadata(), "state_dict": state}, Path(path))
 
     @classmethod

@@ -139,10 +139,7 @@ class TaskPlanner:
         self.cell, self.agent, self.cfg = cell, agent, cfg
         self.on_decision = on_decision
         self.log = log
-        # A push may carry an object a whole stroke away between two looks, and one object rolling or
-        # sliding on after the stroke (a can pushed 13 cm by a 10 cm stroke) another stroke beyond.
-        stroke = cfg.primitive.push_length_m
-        self.tracker = Tracker(gate_m=stroke + 0.03, reach_m=2 * stroke + 0.03)
+        self.tracker = Tracker.for_push(cfg.primitive.push_length_m)
         self.steps = 0  # actions over all targets
 
     def look(self, taken: bool = False) -> list[Detection]:
