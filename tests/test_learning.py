@@ -273,6 +273,12 @@ def test_the_best_greedy_point_after_phase_1_keeps_its_policy(cfg, tmp_path):
     resumed = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r), greedy_eval=greedy_eval)
     resumed.restore()
     assert all(torch.equal(weights("best_weights.pt")[k], best[k]) for k in best)
+    early = tmp_path / "early"  # killed before its first best point: a best file it left is no run's
+    Trainer(cfg, TrainSettings(method=Method("ours"), steps=4, seed=2, eval_every=3), early,
+            make_env=lambda c, r: make_env(c, r), greedy_eval=lambda agent: _point(0.5)).run(progress=False)
+    (early / "best_weights.pt").write_bytes(b"a later point's")
+    Trainer(cfg, settings, early, make_env=lambda c, r: make_env(c, r), greedy_eval=greedy_eval).restore()
+    assert not (early / "best_weights.pt").exists()
 
 
 def test_greedy_curve_without_convergence_ends_with_the_final_policy(cfg, tmp_path):

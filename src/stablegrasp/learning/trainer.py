@@ -411,3 +411,5 @@ class Trainer:
         self.best_nets = state.get("best_nets")  # checkpoints from before 0.8.5 hold none
         if self.best_nets is not None:
             self.agent.save(self.out / BEST_WEIGHTS, state_dict=self.best_nets)
+        else:
+            (self.out / BEST_WEIGHTS).unlink(missing_ok=True)
