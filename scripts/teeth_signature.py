@@ -34,6 +34,7 @@ from torch import nn
 
 from track_replay import SEEN_MM, looks_crops, replay
 
+from stablegrasp.cli.record import parse_seeds
 from stablegrasp.perception.tracking import Tracker
 
 BATCH = 64  # teeth per contrastive batch
@@ -135,10 +136,10 @@ def rank_one(folder: Path, seeds: set[int], net: Signature, gate_m: float) -> di
     """Rank 1 by signature and by position among the detections within ``gate_m`` at the next look."""
     counts = {k: {"teeth": 0, "by_signature": 0, "by_position": 0} for k in ("all", f"moved_over_{MOVED_MM:.0f}_mm")}
     for _, looks, per_look in labelled_looks(folder, seeds):
-        for (a, b), (ca, cb) in zip(zip(looks[:-1], looks[1:]), zip(per_look[:-1], per_look[1:])):
-            if ca is None or cb is None or not b["detections"]:
+        signatures = [None if c is None or not len(c) else embed(net, c) for c in per_look]  # each look once
+        for (a, b), (ea, eb) in zip(zip(looks[:-1], looks[1:]), zip(signatures[:-1], signatures[1:])):
+            if ea is None or eb is None:
                 continue
-            ea, eb = embed(net, ca), embed(net, cb)
             xy_b = np.array([d["xy"] for d in b["detections"]])
             for i, d in enumerate(a["detections"]):
                 same = [j for j, e in enumerate(b["detections"]) if d["tooth"] is not None and e["tooth"] == d["tooth"]]
@@ -180,30 +181,25 @@ def with_signature(net: Signature, cost_m: float):
     return make
 
 
-def seed_range(text: str) -> set[int]:
-    first, _, last = text.partition("-")
-    return set(range(int(first), int(last or first) + 1))
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     t = sub.add_parser("train")
     t.add_argument("folder", type=Path)
-    t.add_argument("--seeds", required=True, help="FIRST-LAST: the recordings to train on")
+    t.add_argument("--seeds", required=True, help="the recordings to train on: 1000-1079, 3 or 0,4,7-9")
     t.add_argument("--out", type=Path, required=True)
     t.add_argument("--epochs", type=int, default=30)
     t.add_argument("--wide", action="store_true", help="twice the channels")
     t.add_argument("--seed", type=int, default=0)
     m = sub.add_parser("measure")
     m.add_argument("folder", type=Path)
-    m.add_argument("--seeds", required=True, help="FIRST-LAST: the recordings to measure on")
+    m.add_argument("--seeds", required=True, help="the recordings to measure on")
     m.add_argument("--weights", type=Path, required=True)
     m.add_argument("--cost-m", type=float, nargs="+", default=[0.0, 0.01, 0.02, 0.04])
     m.add_argument("--json", type=Path)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    seeds = seed_range(args.seeds)
+    seeds = set(parse_seeds(args.seeds))
     if args.command == "train":
         train(args.folder, seeds, args.out, args.epochs, args.wide, args.seed)
         return
