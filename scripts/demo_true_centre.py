@@ -29,6 +29,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from stablegrasp.cli.record import seeds_type
+
 
 class Pursuit(NamedTuple):
     """The demo's planner on one scene, before it pursues: the simulator, the planner, the target
@@ -120,20 +122,19 @@ def pursue(objects: str, seed: int, policy: str, truth: bool) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objects", default="suspension")
-    parser.add_argument("--seeds", default="0-19", help="FIRST-LAST")
+    parser.add_argument("--seeds", type=seeds_type, default="0-19", help="e.g. 0-19 or 0,4,7-9")
     parser.add_argument("--policy", default="pretrained")
     parser.add_argument("--json", type=Path, required=True)
     args = parser.parse_args()
-    first, last = (int(v) for v in args.seeds.split("-"))
     seeds = {}
-    for seed in range(first, last + 1):
+    for seed in args.seeds:
         seeds[seed] = {mode: pursue(args.objects, seed, args.policy, mode == "truth") for mode in ("perception", "truth")}
         print(seed, {mode: (r["claimed"], r["placed"]) for mode, r in seeds[seed].items()}, flush=True)
     tally = {mode: sum(s[mode]["claimed"] and s[mode]["placed"] for s in seeds.values()) for mode in ("perception", "truth")}
     lost = [s for s, r in seeds.items() if not (r["perception"]["claimed"] and r["perception"]["placed"])]
     jumped = {s: first_jump(seeds[s]["perception"]) for s in lost}
     track_jumped = {s: j for s, j in jumped.items() if j is not None}
-    args.json.write_text(json.dumps({"objects": args.objects, "policy": args.policy, "seeds": [first, last],
+    args.json.write_text(json.dumps({"objects": args.objects, "policy": args.policy, "seeds": list(seeds),
                                      "confirmed_successes": tally,
                                      "lost_seeds": lost, "track_jumped_in_lost_seeds": track_jumped,
                                      "per_seed": seeds}, indent=1))

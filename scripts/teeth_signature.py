@@ -34,7 +34,7 @@ from torch import nn
 
 from track_replay import SEEN_MM, looks_crops, replay
 
-from stablegrasp.cli.record import parse_seeds
+from stablegrasp.cli.record import seeds_type
 from stablegrasp.perception.tracking import Tracker
 
 BATCH = 64  # teeth per contrastive batch
@@ -186,20 +186,20 @@ def main() -> None:
     sub = parser.add_subparsers(dest="command", required=True)
     t = sub.add_parser("train")
     t.add_argument("folder", type=Path)
-    t.add_argument("--seeds", required=True, help="the recordings to train on: 1000-1079, 3 or 0,4,7-9")
+    t.add_argument("--seeds", type=seeds_type, required=True, help="the recordings to train on: 1000-1079, 3 or 0,4,7-9")
     t.add_argument("--out", type=Path, required=True)
     t.add_argument("--epochs", type=int, default=30)
     t.add_argument("--wide", action="store_true", help="twice the channels")
     t.add_argument("--seed", type=int, default=0)
     m = sub.add_parser("measure")
     m.add_argument("folder", type=Path)
-    m.add_argument("--seeds", required=True, help="the recordings to measure on")
+    m.add_argument("--seeds", type=seeds_type, required=True, help="the recordings to measure on")
     m.add_argument("--weights", type=Path, required=True)
     m.add_argument("--cost-m", type=float, nargs="+", default=[0.0, 0.01, 0.02, 0.04])
     m.add_argument("--json", type=Path)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    seeds = set(parse_seeds(args.seeds))
+    seeds = set(args.seeds)
     if args.command == "train":
         train(args.folder, seeds, args.out, args.epochs, args.wide, args.seed)
         return

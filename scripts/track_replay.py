@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from stablegrasp.cli.record import seeds_type
+
 SEEN_MM = 10.0  # a detection this near the simulated target is the target
 FAR_MM = 30.0  # a target carried this far is carried past its neighbours (teeth lie 10-40 mm apart)
 
@@ -154,7 +156,7 @@ def main() -> None:
     sub = parser.add_subparsers(dest="command", required=True)
     r = sub.add_parser("record")
     r.add_argument("--objects", default="teeth")
-    r.add_argument("--seeds", default="0-19", help="FIRST-LAST")
+    r.add_argument("--seeds", type=seeds_type, default="0-19", help="e.g. 0-19 or 0,4,7-9")
     r.add_argument("--policy", default="pretrained")
     r.add_argument("--out", type=Path, required=True)
     p = sub.add_parser("replay")
@@ -163,8 +165,7 @@ def main() -> None:
     args = parser.parse_args()
     if args.command == "record":
         args.out.mkdir(parents=True, exist_ok=True)
-        first, last = (int(v) for v in args.seeds.split("-"))
-        for seed in range(first, last + 1):
+        for seed in args.seeds:
             record(args.objects, seed, args.policy, args.out)
             print(f"seed {seed} recorded", flush=True)
         return

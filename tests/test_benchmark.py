@@ -64,6 +64,24 @@ def test_a_benchmark_run_draws_its_greedy_curve_on_its_own_seeds(tmp_path):
     assert (tmp_path / "suspension" / "greedy_curves.png").stat().st_size > 0
 
 
+
+def test_a_benchmark_with_a_selection_evaluates_the_selected_policy(tmp_path):
+    from stablegrasp.config import load_config
+    from stablegrasp.evaluation.benchmark import run_benchmark
+    from stablegrasp.evaluation.evaluate import SELECTION_SEED_BASE
+    from stablegrasp.method import Method
+    from test_env import make_env
+
+    cfg = load_config("suspension").replace(**{"learning.checkpoint_every": 4, "learning.replay_capacity": 64})
+    run_benchmark([cfg], [Method.from_variant("vpg")], tmp_path, steps=4, episodes=2, progress=False,
+                  make_env=make_env, eval_every=2, eval_episodes=3, select_episodes=2, select_top=2)
+    run = tmp_path / "suspension" / "vpg"
+    chosen = json.loads((run / "selection.json").read_text())
+    assert [p["step"] for p in chosen["candidates"]] == [2, 4] and chosen["selected_step"] in (2, 4)
+    assert all(p["seeds"] == f"{SELECTION_SEED_BASE}..{SELECTION_SEED_BASE + 1}" for p in chosen["candidates"])
+    evaluation = json.loads((run / "evaluation.json").read_text())
+    assert evaluation["settings"]["policy"] == str(run / "selected_weights.pt")
+
 def test_quick_runs_every_stage_on_budgets_of_minutes(tmp_path, monkeypatch):
     from stablegrasp.cli.main import main
     from stablegrasp.evaluation import benchmark

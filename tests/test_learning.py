@@ -281,6 +281,51 @@ def test_the_best_greedy_point_after_phase_1_keeps_its_policy(cfg, tmp_path):
     assert not (early / "best_weights.pt").exists()
 
 
+def test_the_selection_chooses_among_the_best_points_on_fresh_scenes(cfg, tmp_path):
+    # Phase 2 points at 9..21 score 0.5, 0.8, 0.95, 0.6, 0.7: the three best are 15, 12 and 21. On
+    # the selection's scenes the policy of step 21 does best, and is selected over the curve's best.
+    scores = iter([0.9, 0.5, 0.5, 0.8, 0.95, 0.6, 0.7])
+    seen: dict[int, dict] = {}
+
+    def greedy_eval(agent):
+        seen[3 * (len(seen) + 1)] = {k: v.clone() for k, v in agent.nets.state_dict().items()}
+        return _point(next(scores))
+
+    asked: list[int] = []
+
+    def select_eval(agent):
+        state = agent.nets.state_dict()
+        step = next(s for s, nets in seen.items() if all(torch.equal(state[k], nets[k]) for k in nets))
+        asked.append(step)
+        if len(asked) == 2 and not (tmp_path / "killed").exists():
+            (tmp_path / "killed").touch()
+            raise KeyboardInterrupt  # a kill during the selection: the first candidate's figures are saved
+        return {**_point({12: 0.7, 15: 0.6, 21: 0.9}[step]), "episodes": 4}
+
+    settings = TrainSettings(method=Method("ours"), steps=21, seed=2, eval_every=3, select_episodes=4)
+
+    def trainer():
+        return Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r), greedy_eval=greedy_eval,
+                       select_eval=select_eval)
+
+    with pytest.raises(KeyboardInterrupt):
+        trainer().run(progress=False)
+    assert asked == [12, 15] and not (tmp_path / "selection.json").exists()
+    resumed = trainer()
+    resumed.restore()
+    assert resumed.selection_pending() and resumed.progress.step == 21
+    resumed.run(progress=False)
+    assert asked == [12, 15, 15, 21]  # step 12's figures came back with the checkpoint
+    assert not resumed.selection_pending()
+    chosen = json.loads((tmp_path / "selection.json").read_text())
+    assert (chosen["selected_step"], chosen["best_step"]) == (21, 15)
+    assert [p["step"] for p in chosen["candidates"]] == [12, 15, 21]
+    selected = torch.load(tmp_path / "selected_weights.pt", weights_only=True)["state_dict"]
+    assert all(torch.equal(selected[k], seen[21][k]) for k in selected)
+    with pytest.raises(ValueError, match="select_eval"):
+        Trainer(cfg, TrainSettings(eval_every=3, select_episodes=4), tmp_path, greedy_eval=greedy_eval)
+
+
 def test_greedy_curve_without_convergence_ends_with_the_final_policy(cfg, tmp_path):
     settings = TrainSettings(method=Method("vpg"), steps=7, seed=2, eval_every=3)
     t = Trainer(cfg, settings, tmp_path, make_env=lambda c, r: make_env(c, r), greedy_eval=lambda agent: _point(0.5))
@@ -299,6 +344,14 @@ def test_train_command_refuses_a_greedy_curve_that_makes_no_sense(tmp_path, caps
     assert "--min-steps is the floor of --until-converged" in capsys.readouterr().err
     assert main(base + ["--eval-every", "10", "--until-converged", "--min-steps", "4000", "--steps", "3000"]) == 2
     assert "--min-steps must be 0..3000, not 4000" in capsys.readouterr().err
+    assert main(base + ["--select-episodes", "200"]) == 2
+    assert "--select-episodes chooses among a greedy curve's points" in capsys.readouterr().err
+    assert main(base + ["--eval-every", "10", "--select-top", "2"]) == 2
+    assert "--select-top is how many points --select-episodes chooses among" in capsys.readouterr().err
+    assert main(base + ["--eval-every", "10", "--select-episodes", "200", "--select-top", "0"]) == 2
+    assert "--select-top must be 1..20, not 0" in capsys.readouterr().err
+    assert main(base + ["--eval-every", "10", "--select-episodes", "20000"]) == 2
+    assert "--select-episodes must be 0..10000" in capsys.readouterr().err
 
 
 def test_a_killed_run_leaves_nothing_that_resume_cannot_mend(cfg, tmp_path):

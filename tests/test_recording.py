@@ -242,3 +242,13 @@ def test_real_record_takes_the_pose_from_the_arm_and_the_hand_eye(tmp_path, caps
     frame = read_recording(tmp_path / "rec").frames[0]
     expected = pose_matrix(RobotSettings().base_pose) @ flange_poses("ur5e", HOME) @ load_hand_eye(tmp_path / "hand_eye.yaml")
     np.testing.assert_allclose(frame.world_T_camera, expected, atol=1e-9)
+
+
+def test_the_scripts_seed_lists_are_the_record_commands():
+    import argparse
+
+    from stablegrasp.cli.record import seeds_type
+
+    assert seeds_type("0,4,7-9") == [0, 4, 7, 8, 9]
+    with pytest.raises(argparse.ArgumentTypeError, match="runs backwards"):
+        seeds_type("5-3")

@@ -6,7 +6,8 @@ the set's models (and its shipped classifier, unless ``--classes-by shape``). De
 ``MATCH_GATE_M``); the figures are the centre error of matched objects (median, 95th percentile), the
 identification accuracy (true objects matched to a detection of the right class / all true objects),
 the classification accuracy (matched objects whose detection names their class / matched objects),
-missed objects (true objects without a detection) and spurious detections. Time per image is
+missed objects (true objects without a detection), spurious detections and the confusions (matched
+objects given another class, counted as "true -> detected"). Time per image is
 perception's alone, on one thread of every library (``perceive_ms_median`` wall, ``perceive_cpu_ms_median`` CPU);
 the simulator's rendering is reported beside it (``render_ms_median``), since a real camera
 delivers the image instead.
@@ -63,6 +64,7 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
     cpu_ms: list[float] = []  # what the wall time is when nothing else shares the core
     render_ms: list[float] = []  # the simulator's, not perception's: a real camera delivers the image
     objects = identified = missed = spurious = 0
+    confusions: dict[str, int] = {}
     with one_thread():  # the goal is per image on one core
         for seed in seeds:
             cell.load_scene(make_scene(cfg, seed))
@@ -81,6 +83,9 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
             for i, j in pairs:
                 errors_mm.append(1e3 * float(np.linalg.norm(truth[i].pose[:2, 3] - np.array(detections[j].center_xy))))
                 identified += truth[i].class_name == detections[j].class_name
+                if truth[i].class_name != detections[j].class_name:
+                    pair = f"{truth[i].class_name} -> {detections[j].class_name}"
+                    confusions[pair] = confusions.get(pair, 0) + 1
     return {
         "objects": cfg.name,
         "scenes": scenes,
@@ -94,6 +99,7 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
         "missed_objects": missed,
         "missed_fraction": missed / objects if objects else None,
         "spurious_detections": spurious,
+        "confusions": dict(sorted(confusions.items(), key=lambda kv: -kv[1])),
         "perceive_ms_median": statistics.median(times_ms),
         "perceive_cpu_ms_median": statistics.median(cpu_ms),
         "render_ms_median": statistics.median(render_ms),

@@ -2,14 +2,18 @@
 
     stablegrasp benchmark --out DIR [--objects SET ...] [--variants ours vpg ...] [--steps N]
                           [--episodes N] [--seed S] [--workers N] [--ray-address HOST:PORT]
-                          [--eval-every N [--eval-episodes M] [--until-converged [--min-steps N]]]
+                          [--eval-every N [--eval-episodes M] [--until-converged [--min-steps N]]
+                          [--select-episodes E [--select-top K]]]
 
 Every (set, variant) run trains and then evaluates as one Ray task of one CPU, ``--workers`` of them
 at a time (default: one per CPU of this machine, or of the cluster at ``--ray-address``, where
 ``--out`` must be on a filesystem every node shares); ``--workers 0`` runs them one after another in
 this process, with progress bars. Resumable: run it again with the same arguments after a kill and
 it continues. ``--eval-every`` gives every run a greedy curve (``stablegrasp train --eval-every``), and
-``--until-converged`` trains each until that curve converges, ``--steps`` being the cap and ``--min-steps`` the floor. See :mod:`stablegrasp.evaluation.benchmark` for what it writes.
+``--until-converged`` trains each until that curve converges, ``--steps`` being the cap and ``--min-steps`` the floor.
+``--select-episodes`` chooses each run's policy among its curve's best points on fresh scenes
+(``stablegrasp train --select-episodes``), and that policy is the one evaluated. See
+:mod:`stablegrasp.evaluation.benchmark` for what it writes.
 """
 
 from __future__ import annotations
@@ -44,6 +48,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="train each run until its greedy curve converges (--steps is the cap)")
     p.add_argument("--min-steps", type=int, default=0, metavar="N",
                    help="with --until-converged: never stop before N actions (default 0)")
+    p.add_argument("--select-episodes", type=int, default=0, metavar="E",
+                   help="evaluate the policy chosen among each curve's best points on E fresh scenes "
+                        "(default 0: the last policy)")
+    p.add_argument("--select-top", type=int, default=None, metavar="K",
+                   help="with --select-episodes: how many of the best points (default 3)")
     p.add_argument("--case-trials", type=int, default=30, metavar="T",
                    help="blocks: evaluate each run on Xu et al.'s ten cases, T perturbed trials a case (default 30; 0: not)")
     p.add_argument("--quick", action="store_true",
@@ -61,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
 
     from stablegrasp.config import load_config
     from stablegrasp.evaluation.benchmark import run_benchmark
-    from stablegrasp.cli.checks import check_budget, check_greedy_curve, check_range
+    from stablegrasp.cli.checks import check_budget, check_greedy_curve, check_range, check_selection
     from stablegrasp.evaluation.evaluate import CASE_TRIAL_SEEDS, evaluation_seeds
     from stablegrasp.cluster import check_workers, ray_session
     from stablegrasp.method import Method
@@ -78,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UserError(f"--episodes {args.episodes}: {exc}") from None
     check_greedy_curve(args.eval_every, args.eval_episodes, args.until_converged, args.min_steps, args.steps)
+    select_top = check_selection(args.select_episodes, args.select_top, args.eval_every)
     check_range("--case-trials", args.case_trials, 0, CASE_TRIAL_SEEDS)
     from stablegrasp.storage import check_output
 
@@ -90,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
     bench = partial(run_benchmark, configs, variants, out, steps=args.steps, episodes=args.episodes,
                     seed=args.seed, progress=not args.quiet, case_trials=args.case_trials, eval_every=args.eval_every,
                     eval_episodes=args.eval_episodes, until_converged=args.until_converged,
-                    min_steps=args.min_steps)
+                    min_steps=args.min_steps, select_episodes=args.select_episodes, select_top=select_top)
     if args.workers == 0:
         torch.set_num_threads(1 if len(configs) * len(variants) > 1 else 2)
         bench(workers=0)

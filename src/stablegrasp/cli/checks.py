@@ -35,3 +35,16 @@ def check_greedy_curve(eval_every: int, episodes: int, until_converged: bool, mi
     if min_steps and not until_converged:
         raise UserError("--min-steps is the floor of --until-converged: give both")
     check_range("--min-steps", min_steps, 0, steps)
+
+
+def check_selection(select_episodes: int, select_top: int | None, eval_every: int) -> int:
+    """The choice among a run's best greedy points (train): its scene count and how many points;
+    returns the number of points (default 3)."""
+    check_range("--select-episodes", select_episodes, 0, 10_000)
+    if select_episodes and eval_every == 0:
+        raise UserError("--select-episodes chooses among a greedy curve's points: give --eval-every N")
+    if select_top is not None and not select_episodes:
+        raise UserError("--select-top is how many points --select-episodes chooses among: give both")
+    top = 3 if select_top is None else select_top
+    check_range("--select-top", top, 1, 20)
+    return top

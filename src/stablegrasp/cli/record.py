@@ -53,6 +53,15 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
+def seeds_type(text: str) -> list[int]:
+    """:func:`parse_seeds` as argparse's ``type=`` (the scripts' parsers): a bad value is argparse's
+    one-line error and exit 2."""
+    try:
+        return parse_seeds(text)
+    except UserError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def run(args: argparse.Namespace) -> int:
     from stablegrasp.cli.decision import decide, recorded
     from stablegrasp.config import OBJECT_SETS, load_config

@@ -3,7 +3,8 @@
     stablegrasp train --objects SET --method {ours,vpg} [--no-entropy-gate] [--no-action-prior]
                       [--no-stability-reward] [--two-phase] [--steps N] [--seed S] --out RUN_DIR [--resume]
                       [--depth-noise {l515,d435}] [--workers N [--ray-address HOST:PORT]]
-                      [--device {auto,cpu,cuda}] [--eval-every N [--eval-episodes M] [--until-converged [--min-steps N]]]
+                      [--device {auto,cpu,cuda}] [--eval-every N [--eval-episodes M] [--until-converged [--min-steps N]]
+                      [--select-episodes E [--select-top K]]]
 
 Writes into RUN_DIR: settings.json, actions.jsonl, checkpoint.pt, weights.pt (usable as
 ``--policy RUN_DIR``), learning_curves.png. See :mod:`stablegrasp.learning.trainer`.
@@ -15,7 +16,9 @@ learns (:mod:`stablegrasp.learning.actors`); 0, the default, acts in this proces
 ``--eval-every N`` draws the greedy curve: every N actions the learner evaluates the greedy policy on
 the same M fixed scenes (greedy_curve.json, greedy_curve.png); ``--until-converged`` stops the run
 when its last three points agree within their 95% intervals, ``--steps`` being the cap and
-``--min-steps`` the floor before which it never stops.
+``--min-steps`` the floor before which it never stops. ``--select-episodes E`` keeps the policies of
+the curve's K best points (``--select-top``, default 3) and after the last action evaluates each on E
+fresh scenes; the best there is selected_weights.pt (selection.json has every candidate's figures).
 """
 
 from __future__ import annotations
@@ -55,6 +58,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="stop when the last three greedy-curve points agree (--steps is the cap)")
     p.add_argument("--min-steps", type=int, default=0, metavar="N",
                    help="with --until-converged: never stop before N actions (default 0)")
+    p.add_argument("--select-episodes", type=int, default=0, metavar="E",
+                   help="at the end, evaluate the best greedy points' policies on E fresh scenes and keep the best "
+                        "as selected_weights.pt (default 0: not)")
+    p.add_argument("--select-top", type=int, default=None, metavar="K",
+                   help="with --select-episodes: how many of the best points (default 3)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -62,7 +70,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from stablegrasp.cli.checks import check_budget, check_greedy_curve
+    from stablegrasp.cli.checks import check_budget, check_greedy_curve, check_selection
     from stablegrasp.learning.settings import TrainSettings
     from stablegrasp.learning.trainer import Trainer
     from stablegrasp.method import Method
@@ -72,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
                                no_stability_reward=args.no_stability_reward,
                                no_prior_exploration=args.no_prior_exploration, two_phase=args.two_phase)
     check_greedy_curve(args.eval_every, args.eval_episodes, args.until_converged, args.min_steps, args.steps)
+    select_top = check_selection(args.select_episodes, args.select_top, args.eval_every)
     from stablegrasp.cluster import check_workers
 
     check_workers(args.workers, args.ray_address)
@@ -87,6 +96,8 @@ def run(args: argparse.Namespace) -> int:
         eval_episodes=args.eval_episodes,
         until_converged=args.until_converged,
         min_steps=args.min_steps,
+        select_episodes=args.select_episodes,
+        select_top=select_top,
     )
     out: Path = args.out
     check_run_directory(out, args.resume)
@@ -94,15 +105,14 @@ def run(args: argparse.Namespace) -> int:
     # The learner shares the machine with the actors started here (none on a cluster).
     local_actors = args.workers if args.ray_address is None else 0
     torch.set_num_threads(max(1, min(2, (os.cpu_count() or 1) - local_actors)))
-    greedy_eval = None
-    if args.eval_every:
-        from stablegrasp.evaluation.evaluate import greedy_curve_evaluator
+    from stablegrasp.evaluation.evaluate import training_evaluators
 
-        greedy_eval = greedy_curve_evaluator(cfg, args.eval_episodes, args.depth_noise)
-    trainer = Trainer(cfg, settings, out, device=device, ray_address=args.ray_address, greedy_eval=greedy_eval)
+    greedy_eval, select_eval = training_evaluators(cfg, settings)
+    trainer = Trainer(cfg, settings, out, device=device, ray_address=args.ray_address, greedy_eval=greedy_eval,
+                      select_eval=select_eval)
     if args.resume:
         trainer.restore()
-        if trainer.progress.step >= settings.steps:
+        if trainer.progress.step >= settings.steps and not trainer.selection_pending():
             raise UserError(f"{out}: the run already has {trainer.progress.step} actions; pass a larger --steps to continue")
     try:
         trainer.run(progress=not args.quiet)

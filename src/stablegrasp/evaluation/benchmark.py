@@ -45,14 +45,14 @@ from stablegrasp.evaluation.evaluate import (
     case_jobs,
     evaluate,
     evaluation_seeds,
-    greedy_curve_evaluator,
     report,
     seeded_jobs,
+    training_evaluators,
     xu_case_files,
 )
 from stablegrasp.evaluation.metrics import sample_efficiency
 from stablegrasp.learning.settings import TrainSettings
-from stablegrasp.learning.trainer import Trainer
+from stablegrasp.learning.trainer import SELECTED_WEIGHTS, Trainer
 from stablegrasp.method import VARIANTS, Method
 from stablegrasp.storage import write_json
 from stablegrasp.world.env import GRASP_OUTCOMES
@@ -60,9 +60,10 @@ from stablegrasp.world.env import GRASP_OUTCOMES
 
 def train_variant(cfg: ObjectSetConfig, variant: Method, steps: int, seed: int, run_dir: Path, progress: bool,
                   make_env: EnvFactory | None = None, *, eval_every: int = 0, eval_episodes: int = 50,
-                  until_converged: bool = False, min_steps: int = 0) -> bool:
+                  until_converged: bool = False, min_steps: int = 0, select_episodes: int = 0, select_top: int = 3) -> bool:
     """Train (or resume) one variant's run to ``steps`` actions (or to convergence of its greedy curve,
-    :mod:`stablegrasp.learning.trainer`); False when it had finished already."""
+    :mod:`stablegrasp.learning.trainer`), and choose among its best points with ``select_episodes``;
+    False when it had finished already."""
     settings = TrainSettings(
         method=variant,
         steps=steps,
@@ -71,15 +72,17 @@ def train_variant(cfg: ObjectSetConfig, variant: Method, steps: int, seed: int, 
         eval_episodes=eval_episodes,
         until_converged=until_converged,
         min_steps=min_steps,
+        select_episodes=select_episodes,
+        select_top=select_top,
     )
     run_dir.mkdir(parents=True, exist_ok=True)
-    greedy_eval = greedy_curve_evaluator(cfg, eval_episodes, make_env=make_env) if eval_every else None
-    trainer = Trainer(cfg, settings, run_dir, make_env=make_env, greedy_eval=greedy_eval)
+    greedy_eval, select_eval = training_evaluators(cfg, settings, make_env)
+    trainer = Trainer(cfg, settings, run_dir, make_env=make_env, greedy_eval=greedy_eval, select_eval=select_eval)
     if (run_dir / "checkpoint.pt").is_file():
         trainer.restore()
     else:  # killed before its first checkpoint: start afresh, not after the dead run's log lines
         (run_dir / "actions.jsonl").unlink(missing_ok=True)
-    if trainer.progress.step >= steps or trainer.converged():
+    if (trainer.progress.step >= steps or trainer.converged()) and not trainer.selection_pending():
         return False
     trainer.run(progress=progress)
     return True
@@ -91,35 +94,38 @@ def run_variant(cfg: ObjectSetConfig, variant: Method, out: Path, *, steps: int,
     """One job: train (or resume) a variant's run, evaluate it unless its evaluation is current (and,
     for blocks with ``case_trials``, on Xu et al.'s cases); its row of the table (:func:`summarise_run`).
     ``make_env(cfg, reward)``: tests' env over a fake cell; ``curve``: the greedy curve's settings
-    (``eval_every``, ``eval_episodes``, ``until_converged``, ``min_steps``)."""
+    (``eval_every``, ``eval_episodes``, ``until_converged``, ``min_steps``) and the selection's
+    (``select_episodes``, ``select_top``: then the selected policy is the one evaluated)."""
     run_dir = out / cfg.name / variant.variant
     print(f"== {cfg.name} / {variant.variant}: training to {steps} actions in {run_dir}", flush=True)
     trained = train_variant(cfg, variant, steps, seed, run_dir, progress, make_env, **curve)
+    policy = run_dir / (SELECTED_WEIGHTS if curve.get("select_episodes") else "weights.pt")
     eval_path = run_dir / "evaluation.json"
     if trained or not eval_path.is_file():  # new weights: the old evaluation is stale
-        print(f"== {cfg.name} / {variant.variant}: evaluating {episodes} episodes", flush=True)
-        env, agent = EvalSetup(cfg, run_dir / "weights.pt", make_env=make_env).build()
+        print(f"== {cfg.name} / {variant.variant}: evaluating {episodes} episodes of {policy.name}", flush=True)
+        env, agent = EvalSetup(cfg, policy, make_env=make_env).build()
         seeds = evaluation_seeds(0, episodes)
         records = evaluate(env, agent, seeded_jobs(seeds), total=episodes, progress=progress)
-        write_json(eval_path, report(cfg, agent, records, policy=str(run_dir), seeds=[seeds[0], seeds[-1]]))
+        write_json(eval_path, report(cfg, agent, records, policy=str(policy), seeds=[seeds[0], seeds[-1]]))
     if cfg.name == "blocks" and case_trials:
-        evaluate_cases(cfg, run_dir, case_trials, progress, make_env, stale=trained)
+        evaluate_cases(cfg, policy, case_trials, progress, make_env, stale=trained)
     return summarise_run(run_dir)
 
 
-def evaluate_cases(cfg: ObjectSetConfig, run_dir: Path, trials: int, progress: bool,
+def evaluate_cases(cfg: ObjectSetConfig, policy: Path, trials: int, progress: bool,
                    make_env: EnvFactory | None = None, *, stale: bool = False) -> None:
-    """DIR/blocks/<variant>/xu_cases.json: the run's greedy policy on Xu et al.'s ten cases, ``trials``
-    perturbed trials each (:func:`~stablegrasp.evaluation.evaluate.case_jobs`), unless current."""
+    """DIR/blocks/<variant>/xu_cases.json: the greedy policy of a run's weights file ``policy`` on Xu
+    et al.'s ten cases, ``trials`` perturbed trials each (:func:`~stablegrasp.evaluation.evaluate.case_jobs`), unless current."""
+    run_dir = policy.parent
     path = run_dir / "xu_cases.json"
     if not stale and path.is_file() and json.loads(path.read_text())["settings"]["trials"] == trials:
         return
     cases = xu_case_files()
     print(f"== {cfg.name} / {run_dir.name}: Xu's {len(cases)} cases, {trials} trials each", flush=True)
-    env, agent = EvalSetup(cfg, run_dir / "weights.pt", make_env=make_env).build()
+    env, agent = EvalSetup(cfg, policy, make_env=make_env).build()
     jobs = case_jobs(cases, trials=trials)
     records = evaluate(env, agent, jobs, total=len(jobs), progress=progress)
-    write_json(path, report(cfg, agent, records, case_jobs_run=jobs, policy=str(run_dir),
+    write_json(path, report(cfg, agent, records, case_jobs_run=jobs, policy=str(policy),
                             cases=[c.name for c in cases], trials=trials))
 
 

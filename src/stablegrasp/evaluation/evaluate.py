@@ -31,6 +31,7 @@ from stablegrasp.config import ObjectSetConfig, config_to_dict
 from stablegrasp.errors import UserError
 from stablegrasp.evaluation.metrics import EpisodeRecord, summarise
 from stablegrasp.learning.rewards import make_reward
+from stablegrasp.learning.settings import TrainSettings
 from stablegrasp.learning.rollout import TRAIN_SEED_BASE
 from stablegrasp.policy.agent import Action, Agent
 from stablegrasp.policy.repeat import RepeatGuard
@@ -149,15 +150,17 @@ def _count(counts: dict[str, int], primitive: Primitive, reason: str) -> None:
     counts[kind] = counts.get(kind, 0) + 1
 
 
-CURVE_SEED_BASE = 700_000
+CURVE_SEED_BASE = 700_000  # greedy-curve scenes (--eval-episodes up to 10,000)
+SELECTION_SEED_BASE = 750_000  # scenes of the choice among a run's best points (--select-episodes up to 10,000)
 
 
 def greedy_curve_evaluator(cfg: ObjectSetConfig, episodes: int, depth_noise: str | None = None,
-                           make_env: EnvFactory | None = None) -> Callable[[Agent], dict]:
+                           make_env: EnvFactory | None = None, first_seed: int = CURVE_SEED_BASE) -> Callable[[Agent], dict]:
     """What a training run calls every ``eval_every`` actions: the greedy policy of the agent as it
-    stands, on the same ``episodes`` scenes each time (seeds CURVE_SEED_BASE, +1, ...), in an env of
-    its own; returns a greedy-curve point without its step (:mod:`stablegrasp.learning.curves`)."""
-    seeds = evaluation_seeds(CURVE_SEED_BASE, episodes)
+    stands, on the same ``episodes`` scenes each time (seeds ``first_seed``, +1, ...: CURVE_SEED_BASE
+    for the curve, SELECTION_SEED_BASE for the choice among its best points), in an env of its own;
+    returns a greedy-curve point without its step (:mod:`stablegrasp.learning.curves`)."""
+    seeds = evaluation_seeds(first_seed, episodes)
     built: list[GraspEnv] = []
 
     def point(agent: Agent) -> dict:
@@ -171,6 +174,19 @@ def greedy_curve_evaluator(cfg: ObjectSetConfig, episodes: int, depth_noise: str
                 "grasp_outcomes": summary["grasp_outcomes"], "seeds": f"{seeds[0]}..{seeds[-1]}"}
 
     return point
+
+
+def training_evaluators(cfg: ObjectSetConfig, settings: TrainSettings, make_env: EnvFactory | None = None
+                        ) -> tuple[Callable[[Agent], dict] | None, Callable[[Agent], dict] | None]:
+    """The evaluators a run's settings ask the trainer for: the greedy curve's (with ``eval_every``)
+    and the selection's (with ``select_episodes``), each under the run's depth noise; None where not."""
+    greedy = select = None
+    if settings.eval_every:
+        greedy = greedy_curve_evaluator(cfg, settings.eval_episodes, settings.depth_noise, make_env)
+    if settings.select_episodes:
+        select = greedy_curve_evaluator(cfg, settings.select_episodes, settings.depth_noise, make_env,
+                                        first_seed=SELECTION_SEED_BASE)
+    return greedy, select
 
 
 def evaluation_seeds(first: int, episodes: int) -> list[int]:

@@ -24,8 +24,10 @@ CHECKPOINT_FORMAT = "stablegrasp-checkpoint-2"
 # Settings that may differ on resume: a resumed run may be given a longer --steps, and a greedy curve
 # (which measures the policy and changes nothing it learns) may be started, spaced or stopped anew;
 # each point records its own episode count; so may the convergence rule's floor (runs from before
-# 0.8.5 have none).
-RESUMABLE_CHANGES = ("steps", "eval_every", "eval_episodes", "until_converged", "min_steps")
+# 0.8.5 have none) and the choice among the best points at the end (before 0.8.6, none), which
+# changes nothing the run learns.
+RESUMABLE_CHANGES = ("steps", "eval_every", "eval_episodes", "until_converged", "min_steps", "select_episodes",
+                     "select_top")
 
 
 def save_checkpoint(path: Path, state: dict[str, Any], settings: dict[str, Any]) -> None:

@@ -49,6 +49,7 @@ class Progress:
     episodes: list[tuple[int, bool]] = field(default_factory=list)  # (step at its end, target held)
     grasps: list[tuple[int, bool]] = field(default_factory=list)  # (step, target held)
     curve: list[dict] = field(default_factory=list)  # greedy-curve points
+    selection: list[dict] = field(default_factory=list)  # the best points' policies on the selection scenes
     times: list[StepTimes] = field(default_factory=list)
 
     def state_dict(self) -> dict[str, Any]:
@@ -56,14 +57,14 @@ class Progress:
 
     @classmethod
     def from_state_dict(cls, state: dict[str, Any]) -> "Progress":
-        """From a checkpoint's state (its keys are these fields; older checkpoints have no curve)."""
+        """From a checkpoint's state (its keys are these fields; older checkpoints have no curve or selection)."""
         return cls(
             phase=int(state["phase"]), phase2_start_step=state["phase2_start_step"],
             next_episodes=[int(e) for e in state["next_episodes"]], step=int(state["step"]),
             phase_start_step=int(state["phase_start_step"]), episode=int(state["episode"]),
             episodes=[(int(s), bool(h)) for s, h in state["episodes"]],
             grasps=[(int(s), bool(h)) for s, h in state["grasps"]],
-            curve=list(state.get("curve", [])), times=[StepTimes(**t) for t in state["times"]],
+            curve=list(state.get("curve", [])), selection=list(state.get("selection", [])), times=[StepTimes(**t) for t in state["times"]],
         )
 
 

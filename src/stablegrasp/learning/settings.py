@@ -28,6 +28,8 @@ class TrainSettings:
     eval_episodes: int = 50  # scenes of each greedy-curve point
     until_converged: bool = False  # stop when the greedy curve has converged (steps is the cap)
     min_steps: int = 0  # with until_converged: never stop before this many actions
+    select_episodes: int = 0  # at the end, re-evaluate the best points' policies on this many fresh scenes; 0: not
+    select_top: int = 3  # how many of the best greedy points are kept for that choice
 
 
 def resolved_settings(cfg: ObjectSetConfig, settings: TrainSettings) -> dict[str, Any]:

@@ -49,12 +49,20 @@ but not before ``min_steps`` actions; ``steps`` is then the cap. Three points wi
 The policy at the best point after phase 2 began (target plus grasp success,
 :func:`stablegrasp.learning.curves.curve_score`) is kept as ``best_weights.pt``: the curve's scenes are
 a validation set, disjoint from the evaluation's, and a run's last weights can land on a dip.
+One point of 100 episodes cannot rank a plateau's points, though: with ``select_episodes`` the
+networks of the ``select_top`` best points are kept, and after the last action each is evaluated
+greedily on that many fresh scenes (seeds from ``SELECTION_SEED_BASE``, which neither the curve nor
+the evaluation uses); the best of them there (the same score, the later of equals) is
+``selected_weights.pt``, and selection.json holds every candidate's figures (a run without a point
+after phase 2 began has none, and its final policy is the selected one). The curve chose the
+candidates, so they are chosen among on scenes that took no part in it.
 
 Run directory: settings.json, actions.jsonl (one line per action), checkpoint.pt (atomic: at the
 start, at the first episode end after every ``checkpoint_every`` actions, on Ctrl-C and at the end),
 weights.pt (the policy of the newest checkpoint, rewritten on resume), learning_curves.png; with a
 greedy curve, greedy_curve.json (with ``best_step``), greedy_curve.png and best_weights.pt (rewritten
-from the checkpoint on resume). A resumed run keeps the step count, ε, replay,
+from the checkpoint on resume); with a selection, selection.json and selected_weights.pt (a kill
+during the selection resumes it: each candidate's figures are checkpointed). A resumed run keeps the step count, ε, replay,
 each rollout's next episode and the log up to the checkpoint (trimmed atomically; a line cut off by a
 kill is dropped with a warning); an episode that was under way at the checkpoint is not continued
 (its rollout starts its next one). Temporary files a kill left mid-write are removed at the next start.
@@ -64,6 +72,7 @@ from __future__ import annotations
 
 import json
 import random
+import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -87,6 +96,7 @@ from stablegrasp.world.env import GraspEnv
 
 PROGRESS_WINDOW = 50  # episodes and grasps of the progress bar's rolling success rates
 BEST_WEIGHTS = "best_weights.pt"  # the policy of the best greedy point after phase 2 began
+SELECTED_WEIGHTS = "selected_weights.pt"  # the best of the best points' policies on the selection scenes
 
 
 class ActionSource(Protocol):
@@ -122,20 +132,27 @@ class Trainer:
         device: str = "cpu",
         ray_address: str | None = None,
         greedy_eval: Callable[[Agent], dict] | None = None,
+        select_eval: Callable[[Agent], dict] | None = None,
     ) -> None:
         """``make_env(cfg, reward)``: the environment factory of the in-process rollout (tests pass one
         with a fake cell); ``start_phase``: begin in this phase instead of the method's first
         (benchmarks time phase 2); ``device``: where the learner's networks live (cpu, cuda);
         ``ray_address``: the Ray cluster of the actors (None: a local Ray started for the run);
-        ``greedy_eval(agent)``: one greedy-curve point, needed when ``settings.eval_every`` > 0."""
+        ``greedy_eval(agent)``: one greedy-curve point, needed when ``settings.eval_every`` > 0;
+        ``select_eval(agent)``: a candidate's figures on the selection scenes, needed when
+        ``settings.select_episodes`` > 0."""
         if settings.eval_every > 0 and greedy_eval is None:
             raise ValueError("settings.eval_every needs a greedy_eval")
+        if settings.select_episodes > 0 and (select_eval is None or settings.eval_every <= 0):
+            raise ValueError("settings.select_episodes needs a greedy curve and a select_eval")
+        if settings.select_top < 1:
+            raise ValueError(f"settings.select_top must be >= 1, not {settings.select_top}")
         if settings.until_converged and settings.eval_every <= 0:
             raise ValueError("settings.until_converged needs settings.eval_every > 0")
         if settings.min_steps and not settings.until_converged:
             raise ValueError("settings.min_steps is the floor of until_converged")
         self.cfg, self.settings, self.out = cfg, settings, Path(out_dir)
-        self.greedy_eval = greedy_eval
+        self.greedy_eval, self.select_eval = greedy_eval, select_eval
         self.resolved = resolved_settings(cfg, settings)
         self.device, self.ray_address = torch.device(device), ray_address
         torch.manual_seed(settings.seed)
@@ -155,7 +172,9 @@ class Trainer:
         self.arrivals: list[float] = []  # perf_counter when each action of this process reached the learner
         self.last_checkpoint_step = 0
         self.source: ActionSource | None = None
-        self.best_nets: dict[str, torch.Tensor] | None = None  # the networks at the best greedy point
+        # The networks at the best greedy points after phase 2 began, by step: the best one, or the
+        # select_top best for a selection.
+        self.candidates: dict[int, dict[str, torch.Tensor]] = {}
 
     # -- the loop ------------------------------------------------------------------------------------
 
@@ -192,6 +211,8 @@ class Trainer:
         if self.settings.eval_every > 0 and (not self.progress.curve or self.progress.curve[-1]["step"] != self.progress.step):
             self._greedy_point()
         self.save()
+        if self.settings.select_episodes > 0:
+            self._select()
         plot_learning_curves(self.progress.episodes, self.progress.grasps, self.out / "learning_curves.png",
                              title=self._title(), phase2_start=self.progress.phase2_start_step)
 
@@ -209,11 +230,18 @@ class Trainer:
     def best_step(self) -> int | None:
         """The step of the best greedy point after phase 2 began (:func:`curve_score`; the later of
         equals), whose policy is ``best_weights.pt``; None before there is one."""
-        points = self._phase2_points()
-        if not points:
-            return None
-        best = max(curve_score(p) for p in points)
-        return int([p["step"] for p in points if curve_score(p) == best][-1])
+        ranked = ranked_steps(self._phase2_points())
+        return ranked[0] if ranked else None
+
+    def selection_pending(self) -> bool:
+        """Whether a selection was asked for and some candidate has no figures on its scenes yet."""
+        return self.settings.select_episodes > 0 and bool(set(self.candidates) - {p["step"] for p in self._selected()})
+
+    def _selected(self) -> list[dict]:
+        """The selection figures that still count: of a kept candidate, on the asked number of scenes
+        (a resumed run may have gone on, or been given another ``select_episodes``)."""
+        return [p for p in self.progress.selection
+                if p["step"] in self.candidates and p["episodes"] == self.settings.select_episodes]
 
     def _phase2_points(self) -> list[dict]:
         start = self.progress.phase2_start_step
@@ -223,13 +251,39 @@ class Trainer:
         """Evaluate the greedy policy as it stands; keep and draw the point."""
         # (greedy_eval is None only with eval_every 0, when no point is drawn: __init__ checks; hence the ignore)
         self.progress.curve.append({"step": self.progress.step, **self.greedy_eval(self.agent)})  # type: ignore[misc]
+        kept = ranked_steps(self._phase2_points())[: self.settings.select_top if self.settings.select_episodes else 1]
+        if self.progress.step in kept:
+            self.candidates[self.progress.step] = {k: v.detach().cpu().clone() for k, v in self.agent.nets.state_dict().items()}
+        self.candidates = {step: nets for step, nets in self.candidates.items() if step in kept}
         if self.best_step() == self.progress.step:  # the best point so far: keep this policy
-            self.best_nets = {k: v.detach().cpu().clone() for k, v in self.agent.nets.state_dict().items()}
             self.agent.save(self.out / BEST_WEIGHTS)
         write_json(self.out / "greedy_curve.json", {"points": self.progress.curve, "converged": self.curve_converged(),
                                                     "best_step": self.best_step(), "eval_every": self.settings.eval_every})
         plot_greedy_curve(self.progress.curve, self.out / "greedy_curve.png", title=self._title(),
                           phase2_start=self.progress.phase2_start_step)
+
+    def _select(self) -> None:
+        """Evaluate each candidate not yet evaluated on the selection scenes (checkpointing after
+        each), then write selection.json and the chosen one's policy as selected_weights.pt."""
+        self.progress.selection = self._selected()
+        done = {p["step"] for p in self.progress.selection}
+        scratch = Agent(self.cfg, self.settings.method, seed=self.settings.seed + 1)
+        for step in sorted(set(self.candidates) - done):
+            scratch.nets.load_state_dict(self.candidates[step])
+            print(f"{self.out}: the policy of step {step} on {self.settings.select_episodes} selection scenes",
+                  file=sys.stderr)
+            self.progress.selection.append({"step": step, **self.select_eval(scratch)})  # type: ignore[misc]
+            self.save()
+        if self.progress.selection:
+            chosen = ranked_steps(self.progress.selection)[0]
+            self.agent.save(self.out / SELECTED_WEIGHTS, state_dict=self.candidates[chosen])
+        else:  # no point after phase 2 began: the final policy is the only one there is
+            chosen = self.progress.step
+            self.agent.save(self.out / SELECTED_WEIGHTS)
+        write_json(self.out / "selection.json", {
+            "selected_step": chosen, "best_step": self.best_step(), "episodes": self.settings.select_episodes,
+            "candidates": sorted(self.progress.selection, key=lambda p: p["step"]),
+        })
 
     def _open_source(self) -> ActionSource:
         if self.settings.workers == 0:
@@ -376,7 +430,7 @@ class Trainer:
             "optimiser": self.optimiser.state_dict(),
             "replay": self.replay.state_dict(),
             **self.progress.state_dict(),
-            "best_nets": self.best_nets,
+            "candidates": self.candidates,
             "rng": {
                 "replay": self.rng.bit_generator.state,
                 "agent": self.agent.rng.bit_generator.state,
@@ -408,8 +462,16 @@ class Trainer:
         # A kill between the checkpoint and the weights file leaves weights older than the checkpoint,
         # and a greedy point after the checkpoint may have written best weights the curve no longer has.
         self.agent.save(self.out / "weights.pt")
-        self.best_nets = state.get("best_nets")  # checkpoints from before 0.8.5 hold none
-        if self.best_nets is not None:
-            self.agent.save(self.out / BEST_WEIGHTS, state_dict=self.best_nets)
+        # 0.8.5's checkpoints hold the best point's networks alone; those from before 0.8.5 none.
+        best = self.best_step()
+        legacy = {best: state["best_nets"]} if state.get("best_nets") is not None and best is not None else {}
+        self.candidates = {int(step): nets for step, nets in state.get("candidates", legacy).items()}
+        if best is not None and best in self.candidates:
+            self.agent.save(self.out / BEST_WEIGHTS, state_dict=self.candidates[best])
         else:
             (self.out / BEST_WEIGHTS).unlink(missing_ok=True)
+
+
+def ranked_steps(points: list[dict]) -> list[int]:
+    """The steps of greedy points, best first by :func:`curve_score`, the later of equals first."""
+    return [int(p["step"]) for p in sorted(points, key=lambda p: (curve_score(p), p["step"]), reverse=True)]
