@@ -5,8 +5,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 set_name=$1; first=${2:-0}; last=${3:-19}
 out=benchmarks/demo/$set_name
-mkdir -p "$out"
+mkdir -p "$out" "runs/demo_seeds/$set_name"
 for s in $(seq "$first" "$last"); do
+  rm -f "$out/seed_$s.json"  # a seed that fails now must not be tallied from an earlier run
   .venv/bin/stablegrasp demo --objects "$set_name" --seed "$s" --no-gif --out "runs/demo_seeds/$set_name/$s" \
     --json "$out/seed_$s.json" > "runs/demo_seeds/$set_name.$s.log" 2>&1 || echo "seed $s: exit $?"
 done

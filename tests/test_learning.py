@@ -1,5 +1,6 @@
 import stablegrasp.policy  # noqa: F401  (first: sets OMP_WAIT_POLICY before torch loads)
 
+import dataclasses
 import json
 
 import numpy as np
@@ -322,6 +323,24 @@ def test_the_selection_chooses_among_the_best_points_on_fresh_scenes(cfg, tmp_pa
     assert [p["step"] for p in chosen["candidates"]] == [12, 15, 21]
     selected = torch.load(tmp_path / "selected_weights.pt", weights_only=True)["state_dict"]
     assert all(torch.equal(selected[k], seen[21][k]) for k in selected)
+
+    def killed(agent):
+        raise KeyboardInterrupt
+
+    longer = dataclasses.replace(settings, steps=24)  # the run goes on, to a new best point at 24
+
+    def going_on(select):
+        t = Trainer(cfg, longer, tmp_path, make_env=lambda c, r: make_env(c, r), greedy_eval=lambda agent: _point(0.99),
+                    select_eval=select)
+        t.restore()
+        return t
+
+    with pytest.raises(KeyboardInterrupt):
+        going_on(killed).run(progress=False)  # killed during its new selection
+    assert (tmp_path / "selection.json").exists()
+    again = going_on(select_eval)
+    assert again.selection_pending() and not (tmp_path / "selection.json").exists()
+    assert not (tmp_path / "selected_weights.pt").exists()  # the earlier choice no longer describes the run
     with pytest.raises(ValueError, match="select_eval"):
         Trainer(cfg, TrainSettings(eval_every=3, select_episodes=4), tmp_path, greedy_eval=greedy_eval)
 

@@ -470,6 +470,9 @@ class Trainer:
             self.agent.save(self.out / BEST_WEIGHTS, state_dict=self.candidates[best])
         else:
             (self.out / BEST_WEIGHTS).unlink(missing_ok=True)
+        if self.selection_pending():  # a selection from before the run went on no longer describes it
+            for name in (SELECTED_WEIGHTS, "selection.json"):
+                (self.out / name).unlink(missing_ok=True)
 
 
 def ranked_steps(points: list[dict]) -> list[int]:
