@@ -38,8 +38,8 @@ def check_greedy_curve(eval_every: int, episodes: int, until_converged: bool, mi
 
 
 def check_selection(select_episodes: int, select_top: int | None, eval_every: int) -> int:
-    """The choice among a run's best greedy points (train): its scene count and how many points;
-    returns the number of points (default 3)."""
+    """The choice among a run's best greedy points (train and benchmark): its scene count and how
+    many points; returns the number of points (default 3)."""
     check_range("--select-episodes", select_episodes, 0, 10_000)
     if select_episodes and eval_every == 0:
         raise UserError("--select-episodes chooses among a greedy curve's points: give --eval-every N")

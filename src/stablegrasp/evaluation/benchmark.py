@@ -60,7 +60,8 @@ from stablegrasp.world.env import GRASP_OUTCOMES
 
 def train_variant(cfg: ObjectSetConfig, variant: Method, steps: int, seed: int, run_dir: Path, progress: bool,
                   make_env: EnvFactory | None = None, *, eval_every: int = 0, eval_episodes: int = 50,
-                  until_converged: bool = False, min_steps: int = 0, select_episodes: int = 0, select_top: int = 3) -> bool:
+                  until_converged: bool = False, min_steps: int = 0, select_episodes: int = 0,
+                  select_top: int = 3) -> bool:
     """Train (or resume) one variant's run to ``steps`` actions (or to convergence of its greedy curve,
     :mod:`stablegrasp.learning.trainer`), and choose among its best points with ``select_episodes``;
     False when it had finished already."""
@@ -115,7 +116,8 @@ def run_variant(cfg: ObjectSetConfig, variant: Method, out: Path, *, steps: int,
 def evaluate_cases(cfg: ObjectSetConfig, policy: Path, trials: int, progress: bool,
                    make_env: EnvFactory | None = None, *, stale: bool = False) -> None:
     """DIR/blocks/<variant>/xu_cases.json: the greedy policy of a run's weights file ``policy`` on Xu
-    et al.'s ten cases, ``trials`` perturbed trials each (:func:`~stablegrasp.evaluation.evaluate.case_jobs`), unless current."""
+    et al.'s ten cases, ``trials`` perturbed trials each (:func:`~stablegrasp.evaluation.evaluate.case_jobs`),
+    unless current."""
     run_dir = policy.parent
     path = run_dir / "xu_cases.json"
     if not stale and path.is_file() and json.loads(path.read_text())["settings"]["trials"] == trials:

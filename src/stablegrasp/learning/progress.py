@@ -64,7 +64,8 @@ class Progress:
             phase_start_step=int(state["phase_start_step"]), episode=int(state["episode"]),
             episodes=[(int(s), bool(h)) for s, h in state["episodes"]],
             grasps=[(int(s), bool(h)) for s, h in state["grasps"]],
-            curve=list(state.get("curve", [])), selection=list(state.get("selection", [])), times=[StepTimes(**t) for t in state["times"]],
+            curve=list(state.get("curve", [])), selection=list(state.get("selection", [])),
+            times=[StepTimes(**t) for t in state["times"]],
         )
 
 

@@ -62,10 +62,10 @@ start, at the first episode end after every ``checkpoint_every`` actions, on Ctr
 weights.pt (the policy of the newest checkpoint, rewritten on resume), learning_curves.png; with a
 greedy curve, greedy_curve.json (with ``best_step``), greedy_curve.png and best_weights.pt (rewritten
 from the checkpoint on resume); with a selection, selection.json and selected_weights.pt (a kill
-during the selection resumes it: each candidate's figures are checkpointed). A resumed run keeps the step count, ε, replay,
-each rollout's next episode and the log up to the checkpoint (trimmed atomically; a line cut off by a
-kill is dropped with a warning); an episode that was under way at the checkpoint is not continued
-(its rollout starts its next one). Temporary files a kill left mid-write are removed at the next start.
+during the selection resumes it: each candidate's figures are checkpointed). A resumed run keeps the
+step count, ε, replay, each rollout's next episode and the log up to the checkpoint (trimmed
+atomically; a line cut off by a kill is dropped with a warning); an episode that was under way at the
+checkpoint is not continued (its rollout starts its next one). Temporary files a kill left mid-write are removed at the next start.
 """
 
 from __future__ import annotations
@@ -253,7 +253,8 @@ class Trainer:
         self.progress.curve.append({"step": self.progress.step, **self.greedy_eval(self.agent)})  # type: ignore[misc]
         kept = ranked_steps(self._phase2_points())[: self.settings.select_top if self.settings.select_episodes else 1]
         if self.progress.step in kept:
-            self.candidates[self.progress.step] = {k: v.detach().cpu().clone() for k, v in self.agent.nets.state_dict().items()}
+            nets = self.agent.nets.state_dict()
+            self.candidates[self.progress.step] = {k: v.detach().cpu().clone() for k, v in nets.items()}
         self.candidates = {step: nets for step, nets in self.candidates.items() if step in kept}
         if self.best_step() == self.progress.step:  # the best point so far: keep this policy
             self.agent.save(self.out / BEST_WEIGHTS)
