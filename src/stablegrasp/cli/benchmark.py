@@ -22,6 +22,7 @@ import argparse
 from functools import partial
 from pathlib import Path
 
+from stablegrasp.cli.checks import add_curve_arguments
 from stablegrasp.errors import UserError
 
 
@@ -41,18 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, metavar="N",
                    help="runs at a time, as Ray tasks (default: one per CPU; 0: one after another in this process)")
     p.add_argument("--ray-address", metavar="HOST:PORT", help="join this Ray cluster")
-    p.add_argument("--eval-every", type=int, default=0, metavar="N",
-                   help="greedy-curve point every N training actions (default 0: none)")
-    p.add_argument("--eval-episodes", type=int, default=50, metavar="M", help="scenes per greedy-curve point (default 50)")
-    p.add_argument("--until-converged", action="store_true",
-                   help="train each run until its greedy curve converges (--steps is the cap)")
-    p.add_argument("--min-steps", type=int, default=0, metavar="N",
-                   help="with --until-converged: never stop before N actions (default 0)")
-    p.add_argument("--select-episodes", type=int, default=0, metavar="E",
-                   help="evaluate the policy chosen among each curve's best points on E fresh scenes "
-                        "(default 0: the last policy)")
-    p.add_argument("--select-top", type=int, default=None, metavar="K",
-                   help="with --select-episodes: how many of the best points (default 3)")
+    add_curve_arguments(p)
     p.add_argument("--case-trials", type=int, default=30, metavar="T",
                    help="blocks: evaluate each run on Xu et al.'s ten cases, T perturbed trials a case (default 30; 0: not)")
     p.add_argument("--quick", action="store_true",
@@ -70,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
 
     from stablegrasp.config import load_config
     from stablegrasp.evaluation.benchmark import run_benchmark
-    from stablegrasp.cli.checks import check_budget, check_greedy_curve, check_range, check_selection
+    from stablegrasp.cli.checks import check_budget, check_curve_arguments, check_range
     from stablegrasp.evaluation.evaluate import CASE_TRIAL_SEEDS, evaluation_seeds
     from stablegrasp.cluster import check_workers, ray_session
     from stablegrasp.method import Method
@@ -86,8 +76,7 @@ def run(args: argparse.Namespace) -> int:
         evaluation_seeds(0, args.episodes)
     except ValueError as exc:
         raise UserError(f"--episodes {args.episodes}: {exc}") from None
-    check_greedy_curve(args.eval_every, args.eval_episodes, args.until_converged, args.min_steps, args.steps)
-    select_top = check_selection(args.select_episodes, args.select_top, args.eval_every)
+    select_top = check_curve_arguments(args)
     check_range("--case-trials", args.case_trials, 0, CASE_TRIAL_SEEDS)
     from stablegrasp.storage import check_output
 

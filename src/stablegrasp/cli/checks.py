@@ -1,6 +1,9 @@
-"""Checks of command-line values that several sub-commands share: one line and exit 2 before any work."""
+"""Checks of command-line values that several sub-commands share: one line and exit 2 before any work;
+and the greedy curve's options, which train and benchmark declare and check alike."""
 
 from __future__ import annotations
+
+import argparse
 
 from stablegrasp.config import MAX_SEED
 from stablegrasp.errors import UserError
@@ -24,27 +27,38 @@ def check_budget(steps: int, seed: int) -> None:
     check_seed(seed)
 
 
-def check_greedy_curve(eval_every: int, episodes: int, until_converged: bool, min_steps: int = 0,
-                       steps: int = MAX_STEPS) -> None:
-    """A greedy curve's settings and the convergence rule's floor (train and benchmark)."""
-    if eval_every < 0:
-        raise UserError(f"--eval-every must be >= 0 actions, not {eval_every}")
-    check_range("--eval-episodes", episodes, 1, 10_000)
-    if until_converged and eval_every == 0:
+def add_curve_arguments(p: argparse.ArgumentParser) -> None:
+    """The greedy curve, the convergence rule and the choice among the curve's best points."""
+    p.add_argument("--eval-every", type=int, default=0, metavar="N",
+                   help="greedy-curve point every N training actions (default 0: none)")
+    p.add_argument("--eval-episodes", type=int, default=50, metavar="M", help="scenes per greedy-curve point (default 50)")
+    p.add_argument("--until-converged", action="store_true",
+                   help="stop training when the last three greedy-curve points agree (--steps is the cap)")
+    p.add_argument("--min-steps", type=int, default=0, metavar="N",
+                   help="with --until-converged: never stop before N actions (default 0)")
+    p.add_argument("--select-episodes", type=int, default=0, metavar="E",
+                   help="after training, evaluate the best greedy points' policies on E fresh scenes and keep the "
+                        "best as selected_weights.pt, the policy a benchmark evaluates (default 0: not)")
+    p.add_argument("--select-top", type=int, default=None, metavar="K",
+                   help="with --select-episodes: how many of the best points (default 3)")
+
+
+def check_curve_arguments(args: argparse.Namespace) -> int:
+    """The options of :func:`add_curve_arguments`, against each other and ``args.steps``; returns
+    how many points the selection chooses among (``--select-top``, default 3)."""
+    if args.eval_every < 0:
+        raise UserError(f"--eval-every must be >= 0 actions, not {args.eval_every}")
+    check_range("--eval-episodes", args.eval_episodes, 1, 10_000)
+    if args.until_converged and args.eval_every == 0:
         raise UserError("--until-converged needs a greedy curve: give --eval-every N")
-    if min_steps and not until_converged:
+    if args.min_steps and not args.until_converged:
         raise UserError("--min-steps is the floor of --until-converged: give both")
-    check_range("--min-steps", min_steps, 0, steps)
-
-
-def check_selection(select_episodes: int, select_top: int | None, eval_every: int) -> int:
-    """The choice among a run's best greedy points (train and benchmark): its scene count and how
-    many points; returns the number of points (default 3)."""
-    check_range("--select-episodes", select_episodes, 0, 10_000)
-    if select_episodes and eval_every == 0:
+    check_range("--min-steps", args.min_steps, 0, args.steps)
+    check_range("--select-episodes", args.select_episodes, 0, 10_000)
+    if args.select_episodes and args.eval_every == 0:
         raise UserError("--select-episodes chooses among a greedy curve's points: give --eval-every N")
-    if select_top is not None and not select_episodes:
+    if args.select_top is not None and not args.select_episodes:
         raise UserError("--select-top is how many points --select-episodes chooses among: give both")
-    top = 3 if select_top is None else select_top
+    top = 3 if args.select_top is None else args.select_top
     check_range("--select-top", top, 1, 20)
     return top

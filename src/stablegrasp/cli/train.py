@@ -28,6 +28,7 @@ import os
 import sys
 from pathlib import Path
 
+from stablegrasp.cli.checks import add_curve_arguments
 from stablegrasp.config import load_config
 from stablegrasp.errors import UserError
 
@@ -51,18 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=0, help="Ray rollout actors (default 0: act in this process)")
     p.add_argument("--ray-address", metavar="HOST:PORT", help="join this Ray cluster (default: start Ray here)")
     p.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto", help="the learner's device (default auto)")
-    p.add_argument("--eval-every", type=int, default=0, metavar="N",
-                   help="greedy-curve point every N actions (default 0: none)")
-    p.add_argument("--eval-episodes", type=int, default=50, metavar="M", help="scenes per greedy-curve point (default 50)")
-    p.add_argument("--until-converged", action="store_true",
-                   help="stop when the last three greedy-curve points agree (--steps is the cap)")
-    p.add_argument("--min-steps", type=int, default=0, metavar="N",
-                   help="with --until-converged: never stop before N actions (default 0)")
-    p.add_argument("--select-episodes", type=int, default=0, metavar="E",
-                   help="at the end, evaluate the best greedy points' policies on E fresh scenes and keep the best "
-                        "as selected_weights.pt (default 0: not)")
-    p.add_argument("--select-top", type=int, default=None, metavar="K",
-                   help="with --select-episodes: how many of the best points (default 3)")
+    add_curve_arguments(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -70,7 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from stablegrasp.cli.checks import check_budget, check_greedy_curve, check_selection
+    from stablegrasp.cli.checks import check_budget, check_curve_arguments
     from stablegrasp.learning.settings import TrainSettings
     from stablegrasp.learning.trainer import Trainer
     from stablegrasp.method import Method
@@ -79,8 +69,7 @@ def run(args: argparse.Namespace) -> int:
     method = Method.from_flags(args.method, no_entropy_gate=args.no_entropy_gate, no_action_prior=args.no_action_prior,
                                no_stability_reward=args.no_stability_reward,
                                no_prior_exploration=args.no_prior_exploration, two_phase=args.two_phase)
-    check_greedy_curve(args.eval_every, args.eval_episodes, args.until_converged, args.min_steps, args.steps)
-    select_top = check_selection(args.select_episodes, args.select_top, args.eval_every)
+    select_top = check_curve_arguments(args)
     from stablegrasp.cluster import check_workers
 
     check_workers(args.workers, args.ray_address)
