@@ -62,6 +62,7 @@ def test_a_benchmark_run_draws_its_greedy_curve_on_its_own_seeds(tmp_path):
     assert all(p["episodes"] == 3 and p["seeds"] == f"{CURVE_SEED_BASE}..{CURVE_SEED_BASE + 2}" for p in row["greedy_curve"])
     assert results["sets"]["suspension"]["eval_every"] == 2
     assert (tmp_path / "suspension" / "greedy_curves.png").stat().st_size > 0
+    assert (tmp_path / "suspension" / "greedy_grasp_curves.png").stat().st_size > 0
 
 
 
@@ -120,7 +121,9 @@ def test_publishing_rebuilds_rows_made_by_an_older_version(tmp_path):
     (tmp_path / "ycb" / "results.json").write_text(json.dumps(
         {"version": "0.5.0", "steps": 15, "episodes": 1, "seed": 0, "variants": {"ours": old_row}}))
     assert "greedy_80_actions" not in collect(tmp_path)["sets"]["ycb"]["variants"]["ours"]
+    assert not (tmp_path / "ycb" / "learning_curves.png").exists()
     results = collect(tmp_path, resummarise=True)
     assert "greedy_80_actions" in results["sets"]["ycb"]["variants"]["ours"]
+    assert (tmp_path / "ycb" / "learning_curves.png").stat().st_size > 0  # the set's figures redrawn too
     assert "greedy_80_actions" in json.loads((tmp_path / "ycb" / "results.json").read_text())["variants"]["ours"]
     assert (tmp_path / "results.md").read_text().startswith("Benchmark (run by stablegrasp 0.5.0)")

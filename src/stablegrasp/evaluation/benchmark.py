@@ -13,6 +13,7 @@ A variant is a :class:`~stablegrasp.method.Method`, named by :attr:`~stablegrasp
     DIR/blocks/<variant>/xu_cases.json  with --case-trials T: Xu et al.'s ten cases, T perturbed trials each
     DIR/<set>/learning_curves.png  rolling target success of every variant against training actions
     DIR/<set>/greedy_curves.png    with --eval-every: greedy target success of every variant, 95% bands (Fig. 6)
+    DIR/<set>/greedy_grasp_curves.png  the same for grasp success
     DIR/<set>/results.json         that set's variants
     DIR/results.json, DIR/results.md   every set, rebuilt after each set
 
@@ -202,8 +203,9 @@ def collect(out: Path, *, resummarise: bool = False) -> dict[str, Any]:
     """DIR/results.json and DIR/results.md from every set's DIR/<set>/results.json.
 
     ``resummarise``: first rebuild each set's rows from its run directories with this version's
-    :func:`summarise_run` (what ``scripts/publish_benchmark.sh`` does, so that a row has every column
-    of today's table whichever version ran the benchmark). The table names the version(s) that ran.
+    :func:`summarise_run`, and its plots (what ``scripts/publish_benchmark.sh`` does, so that a row has
+    every column of today's table, and a set every figure, whichever version ran the benchmark). The
+    table names the version(s) that ran.
     One benchmark command per object set may run at a time (each writes its sets' files).
     """
     results: dict[str, Any] = {"version": __version__, "sets": {}}
@@ -213,6 +215,7 @@ def collect(out: Path, *, resummarise: bool = False) -> dict[str, Any]:
             per_set["variants"] = {name: summarise_run(set_file.parent / name) for name in per_set["variants"]
                                    if (set_file.parent / name / "evaluation.json").is_file()}
             write_json(set_file, per_set)
+            _plot_set(set_file.parent.name, out, [VARIANTS[name] for name in per_set["variants"]])
         results["sets"][set_file.parent.name] = per_set
     write_json(out / "results.json", results)
     _write_table(results, out / "results.md")
@@ -271,8 +274,8 @@ def summarise_run(run_dir: Path) -> dict[str, Any]:
 
 def _plot_set(name: str, out: Path, variants: list[Method]) -> None:
     """DIR/<set>/learning_curves.png (rolling training target success of every variant) and, where the
-    runs drew greedy curves, DIR/<set>/greedy_curves.png (the paper's Fig. 6: greedy target success
-    with 95% bands)."""
+    runs drew greedy curves, DIR/<set>/greedy_curves.png and greedy_grasp_curves.png (the paper's
+    Fig. 6: greedy target and grasp success with 95% bands)."""
     from stablegrasp.learning.curves import WINDOW, rolling_rate, save_success_plot, success_axes
 
     fig, ax = success_axes()
@@ -291,13 +294,17 @@ def _plot_set(name: str, out: Path, variants: list[Method]) -> None:
                       f"{name}: learning curves")
     paths = {v.variant: out / name / v.variant / "greedy_curve.json" for v in variants}
     curves = {label: json.loads(path.read_text())["points"] for label, path in paths.items() if path.is_file()}
-    if curves:
+    if not curves:
+        return
+    for measure, file_name in (("target", "greedy_curves.png"), ("grasp", "greedy_grasp_curves.png")):
         fig, ax = success_axes()
         for label, points in curves.items():
-            steps = [p["step"] for p in points]
-            ax.plot(steps, [p["target_success"] for p in points], marker="o", label=label)
-            ax.fill_between(steps, [p["target_ci"][0] for p in points], [p["target_ci"][1] for p in points], alpha=0.2)
-        save_success_plot(fig, ax, out / name / "greedy_curves.png", "greedy target success (95% interval)",
+            # a point with no grasp has no grasp success: a gap in the line
+            shown = [p for p in points if p[f"{measure}_ci"] is not None]
+            steps = [p["step"] for p in shown]
+            ax.plot(steps, [p[f"{measure}_success"] for p in shown], marker="o", label=label)
+            ax.fill_between(steps, [p[f"{measure}_ci"][0] for p in shown], [p[f"{measure}_ci"][1] for p in shown], alpha=0.2)
+        save_success_plot(fig, ax, out / name / file_name, f"greedy {measure} success (95% interval)",
                           f"{name}: greedy evaluation during training")
 
 
