@@ -215,7 +215,7 @@ def collect(out: Path, *, resummarise: bool = False) -> dict[str, Any]:
             per_set["variants"] = {name: summarise_run(set_file.parent / name) for name in per_set["variants"]
                                    if (set_file.parent / name / "evaluation.json").is_file()}
             write_json(set_file, per_set)
-            _plot_set(set_file.parent.name, out, [VARIANTS[name] for name in per_set["variants"]])
+            _plot_set(set_file.parent.name, out, [VARIANTS[name] for name in per_set["variants"] if name in VARIANTS])
         results["sets"][set_file.parent.name] = per_set
     write_json(out / "results.json", results)
     _write_table(results, out / "results.md")
