@@ -127,10 +127,15 @@ def main() -> None:
     agent = load_agent(weights, cfg)
     env = make_eval_env(cfg, agent)
 
+    last: list = [None, None, None]  # heightmap, grasp, figures: the gate and the observer ask about the same grasp
+
     def sweep_of(heightmap, d) -> tuple[int, float]:
         """(neighbours in the sweep, the sweep's occupancy) of the grasp ``d`` on this heightmap."""
-        shares = sweep_occupancy(heightmap, cfg.heightmap.resolution_m, agent.rotations, args.sweep_core)
-        return neighbours_in_sweep(env, env.pose_of(d.primitive, d.rotation, d.row, d.col)), float(shares[d.rotation, d.row, d.col])
+        if last[0] is not heightmap or last[1] != d:
+            shares = sweep_occupancy(heightmap, cfg.heightmap.resolution_m, agent.rotations, args.sweep_core)
+            pose = env.pose_of(d.primitive, d.rotation, d.row, d.col)
+            last[:] = heightmap, d, (neighbours_in_sweep(env, pose), float(shares[d.rotation, d.row, d.col]))
+        return last[2]
 
     class GraspClasses:
         """Each greedy grasp's classes, from the state it was chosen in, with the outcome it came to."""

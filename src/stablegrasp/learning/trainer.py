@@ -253,8 +253,8 @@ class Trainer:
         self.progress.curve.append({"step": self.progress.step, **self.greedy_eval(self.agent)})  # type: ignore[misc]
         kept = ranked_steps(self._phase2_points())[: self.settings.select_top if self.settings.select_episodes else 1]
         if self.progress.step in kept:
-            nets = self.agent.nets.state_dict()
-            self.candidates[self.progress.step] = {k: v.detach().cpu().clone() for k, v in nets.items()}
+            state = self.agent.nets.state_dict()
+            self.candidates[self.progress.step] = {k: v.detach().cpu().clone() for k, v in state.items()}
         self.candidates = {step: nets for step, nets in self.candidates.items() if step in kept}
         if self.best_step() == self.progress.step:  # the best point so far: keep this policy
             self.agent.save(self.out / BEST_WEIGHTS)
