@@ -28,7 +28,7 @@ import sys
 from pathlib import Path
 from stablegrasp.evaluation.benchmark import collect
 collect(Path(sys.argv[1]), resummarise=True)" "$runs"
-for f in "$runs"/*/results.json "$runs"/*/learning_curves.png "$runs"/*/greedy_curves.png "$runs"/*/greedy_grasp_curves.png; do
+for f in "$runs"/*/results.json "$runs"/*/learning_curves.png "$runs"/*/greedy_curves.png "$runs"/*/greedy_grasp_curves.png "$runs"/*/training_grasp_curves.png; do
   [ -f "$f" ] || continue
   s=$(basename "$(dirname "$f")"); mkdir -p "$dest/$s"; cp "$f" "$dest/$s/"
 done

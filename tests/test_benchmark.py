@@ -7,13 +7,15 @@ from stablegrasp.evaluation.metrics import EpisodeRecord, summarise
 
 
 def write_run(run_dir, episodes):
-    """episodes: (phase, actions, held) each; one log line per action as the trainer writes them."""
+    """episodes: (phase, actions, held) each; one log line per action as the trainer writes them, the
+    last action of an episode a grasp."""
     run_dir.mkdir(parents=True)
     step, lines = 0, []
     for number, (phase, actions, held) in enumerate(episodes):
         for a in range(actions):
             step += 1
             lines.append({"step": step, "phase": phase, "episode": number, "target_held": held and a == actions - 1,
+                          "primitive": "grasp" if a == actions - 1 else "push",
                           "seconds": {"sim": 0.1, "forward": 0.02, "backward": 0.01, "replay": 0.01}})
     (run_dir / "actions.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
     evaluation = summarise([EpisodeRecord(seed=0, success=True, actions=2, grasps=1, grasps_held_target=1)])
@@ -33,6 +35,21 @@ def test_sample_efficiency_counts_clutter_episodes_against_all_actions(tmp_path)
     points = [{"step": 500, "target_success": 0.5}, {"step": 1000, "target_success": 0.85}, {"step": 1500, "target_success": 0.7}]
     (run / "greedy_curve.json").write_text(json.dumps({"points": points, "converged": False}))
     assert summarise_run(run)["greedy_80_actions"] == 1000
+
+
+def test_a_benchmark_compares_training_grasp_success_on_the_highest_level_both_reach(tmp_path):
+    # ours: 100 lone-target episodes, then clutter whose grasps climb from 50% to 100%; vpg: 0% to 100%
+    write_run(tmp_path / "ycb" / "ours", [(1, 1, True)] * 100 + [(2, 2, i % 2 == 0) for i in range(200)] + [(2, 2, True)] * 300)
+    write_run(tmp_path / "ycb" / "vpg", [(2, 1, False)] * 200 + [(2, 1, True)] * 400)
+    rows = {v: summarise_run(tmp_path / "ycb" / v) for v in ("ours", "vpg")}
+    assert rows["ours"]["grasp_ladder"]["first_window"] == 0.5  # phase 1's grasps do not count
+    (tmp_path / "ycb" / "results.json").write_text(json.dumps({"episodes": 1, "seed": 0, "variants": rows}))
+    results = collect(tmp_path)
+    r = results["sets"]["ycb"]["sample_efficiency"]["vpg"]
+    assert r["level"] == 0.9 and r["other_actions"] == 380  # vpg's 380th grasp is its 380th action
+    # ours' window first holds 180 held grasps at its 360th clutter grasp (100 + 360 / 2 of them)
+    assert r["ours_actions"] == 100 + 2 * 360 and r["ratio"] == r["ours_actions"] / 380
+    assert f"| ycb | vpg | 90% | {r['ours_actions']} | 380 |" in (tmp_path / "results.md").read_text()
 
 
 def test_collect_builds_one_table_from_every_set(tmp_path):
@@ -63,6 +80,7 @@ def test_a_benchmark_run_draws_its_greedy_curve_on_its_own_seeds(tmp_path):
     assert results["sets"]["suspension"]["eval_every"] == 2
     assert (tmp_path / "suspension" / "greedy_curves.png").stat().st_size > 0
     assert (tmp_path / "suspension" / "greedy_grasp_curves.png").stat().st_size > 0
+    assert (tmp_path / "suspension" / "training_grasp_curves.png").stat().st_size > 0
 
 
 

@@ -32,3 +32,20 @@ def test_sample_efficiency_needs_a_full_window():
     assert sample_efficiency(success[:150], ends[:150]) is None
     # the rolling window of 200 first holds 160 successes at episode index 100 + 160 - 1
     assert sample_efficiency(success, ends) == ends[259]
+
+
+def test_the_ladder_counts_a_level_from_the_first_window_as_no_learning():
+    from stablegrasp.evaluation.metrics import ladder_ratio, level_ladder
+
+    ends = list(range(1, 601))
+    slow = level_ladder([False] * 200 + [True] * 400, ends)  # first window 0%, then climbs
+    fast = level_ladder([True, False] * 100 + [True] * 400, ends)  # first window 50%
+    assert slow["first_window"] == 0.0 and fast["first_window"] == 0.5
+    assert slow["actions"]["0.5"] == 300 and fast["actions"]["0.5"] == 200
+    # 50% is fast's first window: the ratio climbs to 90%, which both reach by learning
+    r = ladder_ratio(fast, slow)
+    assert r["level"] == 0.9 and r["ours_actions"] == fast["actions"]["0.9"] and r["other_actions"] == 380
+    assert r["ratio"] == fast["actions"]["0.9"] / 380
+    flat = level_ladder([True] * 600, ends)  # at 100% from its first window: nothing to compare
+    assert ladder_ratio(flat, slow) is None
+    assert ladder_ratio(level_ladder([True] * 50, ends[:50]), slow) is None  # too short for one window

@@ -14,6 +14,7 @@ A variant is a :class:`~stablegrasp.method.Method`, named by :attr:`~stablegrasp
     DIR/<set>/learning_curves.png  rolling target success of every variant against training actions
     DIR/<set>/greedy_curves.png    with --eval-every: greedy target success of every variant, 95% bands (Fig. 6)
     DIR/<set>/greedy_grasp_curves.png  the same for grasp success
+    DIR/<set>/training_grasp_curves.png  rolling training grasp success in clutter of every variant
     DIR/<set>/results.json         that set's variants
     DIR/results.json, DIR/results.md   every set, rebuilt after each set
 
@@ -51,7 +52,7 @@ from stablegrasp.evaluation.evaluate import (
     training_evaluators,
     xu_case_files,
 )
-from stablegrasp.evaluation.metrics import sample_efficiency
+from stablegrasp.evaluation.metrics import ladder_ratio, level_ladder, sample_efficiency
 from stablegrasp.learning.settings import TrainSettings
 from stablegrasp.learning.trainer import SELECTED_WEIGHTS, Trainer
 from stablegrasp.method import VARIANTS, Method
@@ -216,10 +217,20 @@ def collect(out: Path, *, resummarise: bool = False) -> dict[str, Any]:
                                    if (set_file.parent / name / "evaluation.json").is_file()}
             write_json(set_file, per_set)
             _plot_set(set_file.parent.name, out, [VARIANTS[name] for name in per_set["variants"] if name in VARIANTS])
+        per_set["sample_efficiency"] = _efficiency(per_set["variants"])
         results["sets"][set_file.parent.name] = per_set
     write_json(out / "results.json", results)
     _write_table(results, out / "results.md")
     return results
+
+
+def _efficiency(rows: dict[str, Any]) -> dict[str, Any]:
+    """Per variant beside ``ours``: :func:`~stablegrasp.evaluation.metrics.ladder_ratio` of their
+    training grasp success (rows from before 0.8.8 have no ladder and are left out)."""
+    if "grasp_ladder" not in rows.get("ours", {}):
+        return {}
+    return {name: ladder_ratio(rows["ours"]["grasp_ladder"], row["grasp_ladder"])
+            for name, row in rows.items() if name != "ours" and "grasp_ladder" in row}
 
 
 METRIC_KEYS = (
@@ -239,17 +250,14 @@ METRIC_KEYS = (
 def summarise_run(run_dir: Path) -> dict[str, Any]:
     """One variant's row, from its run directory's action log and evaluation.
 
-    Sample efficiency counts clutter episodes only (phase 2 for ours, all of VPG's) against all
-    training actions: phase 1's lone-target episodes are easy and would flatter ours, but the actions
-    they cost are counted.
+    Sample efficiency counts clutter episodes and grasps only (phase 2 for ours, all of VPG's) against
+    all training actions: phase 1's lone-target episodes are easy and would flatter ours, but the
+    actions they cost are counted.
     """
     import numpy as np
 
-    lines = [json.loads(x) for x in (run_dir / "actions.jsonl").read_text().splitlines() if x.strip()]
-    episodes: dict[int, tuple[int, bool, int]] = {}
-    for line in lines:  # an episode's last action tells how it ended
-        episodes[line["episode"]] = (line["step"], bool(line["target_held"]), line["phase"])
-    clutter = [(step, held) for step, held, phase in sorted(episodes.values()) if phase == 2]
+    lines, episodes, grasps = _training_log(run_dir)
+    clutter = [(step, held) for step, held, phase in episodes if phase == 2]
     evaluation = json.loads((run_dir / "evaluation.json").read_text())
     curve_file = run_dir / "greedy_curve.json"
     curve = json.loads(curve_file.read_text()) if curve_file.is_file() else None
@@ -266,32 +274,44 @@ def summarise_run(run_dir: Path) -> dict[str, Any]:
         "sample_efficiency_actions": sample_efficiency([h for _, h in clutter], [s for s, _ in clutter]),
         # the greedy curve's first point at 80% target success (its resolution is --eval-every)
         "greedy_80_actions": next((p["step"] for p in curve["points"] if p["target_success"] >= 0.8), None) if curve else None,
+        # the paper's curve, rolling grasp success in clutter: it is not saturated where target success is
+        "grasp_ladder": level_ladder([h for _, h in grasps], [s for s, _ in grasps]),
         "training_clutter_success_last200": float(np.mean([h for _, h in clutter[-200:]])) if clutter else None,
         "xu_cases": None if cases is None else {
             "trials": cases["settings"]["trials"], **{k: cases[k] for k in CASE_KEYS}, "per_case": cases["per_case"]},
     }
 
 
+def _training_log(run_dir: Path) -> tuple[list[dict[str, Any]], list[tuple[int, bool, int]], list[tuple[int, bool]]]:
+    """A run's action log: its lines, its episodes as (last action, target held, phase) in order, and
+    its clutter grasps (phase 2) as (action, held the target)."""
+    lines = [json.loads(x) for x in (run_dir / "actions.jsonl").read_text().splitlines() if x.strip()]
+    episodes: dict[int, tuple[int, bool, int]] = {}
+    for line in lines:  # an episode ends at a held target or at the budget: its last action tells which
+        episodes[line["episode"]] = (line["step"], bool(line["target_held"]), line["phase"])
+    grasps = [(x["step"], bool(x["target_held"])) for x in lines if x.get("primitive") == "grasp" and x["phase"] == 2]
+    return lines, sorted(episodes.values()), grasps
+
+
 def _plot_set(name: str, out: Path, variants: list[Method]) -> None:
-    """DIR/<set>/learning_curves.png (rolling training target success of every variant) and, where the
-    runs drew greedy curves, DIR/<set>/greedy_curves.png and greedy_grasp_curves.png (the paper's
-    Fig. 6: greedy target and grasp success with 95% bands)."""
+    """DIR/<set>/learning_curves.png (rolling training target success of every variant),
+    training_grasp_curves.png (rolling training grasp success in clutter, which the sample-efficiency
+    ladder reads) and, where the runs drew greedy curves, DIR/<set>/greedy_curves.png and
+    greedy_grasp_curves.png (the paper's Fig. 6: greedy target and grasp success with 95% bands)."""
     from stablegrasp.learning.curves import WINDOW, rolling_rate, save_success_plot, success_axes
 
-    fig, ax = success_axes()
-    for variant in variants:
-        log = out / name / variant.variant / "actions.jsonl"
-        if not log.is_file():
-            continue
-        lines = [json.loads(x) for x in log.read_text().splitlines() if x.strip()]
-        # an episode ends at a held target or at the budget: both appear as the last action of an episode
-        ends: dict[int, tuple[int, bool]] = {}
-        for line in lines:
-            ends[line["episode"]] = (line["step"], bool(line["target_held"]))
-        x, y = rolling_rate(sorted(ends.values()), WINDOW)
-        ax.plot(x, y, label=variant.variant)
-    save_success_plot(fig, ax, out / name / "learning_curves.png", f"target success (rolling {WINDOW} episodes)",
-                      f"{name}: learning curves")
+    logs = {v.variant: _training_log(out / name / v.variant) for v in variants
+            if (out / name / v.variant / "actions.jsonl").is_file()}
+    for file_name, ylabel, events in (
+        ("learning_curves.png", f"target success (rolling {WINDOW} episodes)",
+         lambda log: [(step, held) for step, held, _ in log[1]]),
+        ("training_grasp_curves.png", f"grasp success in clutter (rolling {WINDOW} grasps)", lambda log: log[2]),
+    ):
+        fig, ax = success_axes()
+        for label, log in logs.items():
+            x, y = rolling_rate(events(log), WINDOW)
+            ax.plot(x, y, label=label)
+        save_success_plot(fig, ax, out / name / file_name, ylabel, f"{name}: learning curves")
     paths = {v.variant: out / name / v.variant / "greedy_curve.json" for v in variants}
     curves = {label: json.loads(path.read_text())["points"] for label, path in paths.items() if path.is_file()}
     if not curves:
@@ -343,8 +363,25 @@ def _write_table(results: dict[str, Any], path: Path) -> None:
                 f"{num(r['sample_efficiency_actions'], '{:d}')} | {num(r.get('greedy_80_actions'), '{:d}')} | "
                 f"{num(r['training_seconds_per_step'])} |"
             )
+    rows += _efficiency_rows(results)
     rows += _case_rows(results, pct, num)
     path.write_text("\n".join(rows) + "\n")
+
+
+def _efficiency_rows(results: dict[str, Any]) -> list[str]:
+    """Sample efficiency by the training grasp success in clutter, each variant against ours."""
+    pairs = [(name, variant, r) for name, per_set in results["sets"].items()
+             for variant, r in per_set.get("sample_efficiency", {}).items()]
+    if not pairs:
+        return []
+    rows = ["", "Sample efficiency: training actions until the rolling grasp success in clutter (200 grasps) first "
+            "reaches the highest level of 40, 50, ..., 90% that both runs reach above their first full window.", "",
+            "| set | against | level | ours' actions | its actions | ratio (ours / it) |", "| --- " * 6 + "|"]
+    for name, variant, r in pairs:
+        rows.append(f"| {name} | {variant} | no shared level |  |  |  |" if r is None else
+                    f"| {name} | {variant} | {100 * r['level']:.0f}% | {r['ours_actions']} | {r['other_actions']} "
+                    f"| {r['ratio']:.2f} |")
+    return rows
 
 
 def _percent(r: dict) -> str:

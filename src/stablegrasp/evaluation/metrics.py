@@ -78,19 +78,63 @@ def _total(counts: Iterable[dict[str, int]]) -> dict[str, int]:
 
 
 def sample_efficiency(
-    episode_success: Sequence[bool],
-    episode_end_action: Sequence[int],
+    success: Sequence[bool],
+    end_action: Sequence[int],
     window: int = 200,
     level: float = 0.8,
 ) -> int | None:
-    """Training actions until the rolling target success over ``window`` episodes first reaches ``level``.
+    """Training actions until the rolling success over ``window`` events first reaches ``level``.
 
-    Only full windows count, so a short run that never saw ``window`` episodes gives None rather than a
-    number from a handful of lucky episodes.
+    An event is an episode (its target held or not) or a grasp (it held the target or not), ending at
+    training action ``end_action``. Only full windows count, so a short run that never saw ``window``
+    events gives None rather than a number from a handful of lucky ones.
     """
-    success = np.asarray(episode_success, dtype=float)
-    if len(success) < window:
-        return None
-    rolling = np.convolve(success, np.ones(window) / window, mode="valid")
+    rolling = _rolling(success, window)
     hits = np.nonzero(rolling >= level)[0]
-    return int(episode_end_action[hits[0] + window - 1]) if len(hits) else None
+    return int(end_action[hits[0] + window - 1]) if len(hits) else None
+
+
+def _rolling(success: Sequence[bool], window: int) -> np.ndarray:
+    """The mean of every full window of ``window`` consecutive outcomes (empty if there is none).
+
+    Counted in integers and divided once, so that 140 of 200 is exactly the level 0.7.
+    """
+    if len(success) < window:
+        return np.zeros(0)
+    counts = np.concatenate([[0], np.cumsum(np.asarray(success, dtype=int))])
+    return (counts[window:] - counts[:-window]) / window
+
+
+GRASP_LEVELS = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+
+
+def level_ladder(success: Sequence[bool], end_action: Sequence[int], window: int = 200,
+                 levels: Sequence[float] = GRASP_LEVELS) -> dict[str, Any]:
+    """Training actions to each rolling-success level, and the first full window's rate.
+
+    A level at or below the first full window is reached before the curve can show learning (the
+    action count is only the cost of the first ``window`` events): :func:`ladder_ratio` skips it.
+    """
+    rolling = _rolling(success, window)
+    return {
+        "window": window,
+        "first_window": float(rolling[0]) if len(rolling) else None,
+        "actions": {f"{lv:.1f}": sample_efficiency(success, end_action, window, lv) for lv in levels},
+    }
+
+
+def ladder_ratio(ours: dict[str, Any], other: dict[str, Any]) -> dict[str, Any] | None:
+    """Ours' actions over another method's at the highest level both reach after their first window.
+
+    A fixed level saturates on one set (both methods above it from their first window) and is out of
+    reach on another, so the comparison climbs one ladder of levels and takes the highest rung that
+    both runs climbed to by learning. None where there is no such rung (or a run is too short).
+    """
+    shared = [lv for lv, a in ours["actions"].items()
+              if a is not None and other["actions"].get(lv) is not None
+              and float(lv) > max(ours["first_window"], other["first_window"])]
+    if not shared:
+        return None
+    level = max(shared, key=float)
+    a, b = ours["actions"][level], other["actions"][level]
+    return {"level": float(level), "window": ours["window"], "ours_actions": a, "other_actions": b, "ratio": a / b}
