@@ -50,6 +50,13 @@ def test_a_benchmark_compares_training_grasp_success_on_the_highest_level_both_r
     # ours' window first holds 180 held grasps at its 360th clutter grasp (100 + 360 / 2 of them)
     assert r["ours_actions"] == 100 + 2 * 360 and r["ratio"] == r["ours_actions"] / 380
     assert f"| ycb | vpg | 90% | {r['ours_actions']} | 380 |" in (tmp_path / "results.md").read_text()
+    # a VPG that never holds the target shares no level: the table says how high each got
+    (tmp_path / "ycb" / "vpg").rename(tmp_path / "ycb" / "vpg-learnt")
+    write_run(tmp_path / "ycb" / "vpg", [(2, 1, False)] * 600)
+    rows["vpg"] = summarise_run(tmp_path / "ycb" / "vpg")
+    (tmp_path / "ycb" / "results.json").write_text(json.dumps({"episodes": 1, "seed": 0, "variants": rows}))
+    assert collect(tmp_path)["sets"]["ycb"]["sample_efficiency"]["vpg"] is None
+    assert "| ycb | vpg | no shared level (ours 90%, vpg none) |" in (tmp_path / "results.md").read_text()
 
 
 def test_collect_builds_one_table_from_every_set(tmp_path):

@@ -52,7 +52,7 @@ from stablegrasp.evaluation.evaluate import (
     training_evaluators,
     xu_case_files,
 )
-from stablegrasp.evaluation.metrics import ladder_ratio, level_ladder, sample_efficiency
+from stablegrasp.evaluation.metrics import GRASP_LEVELS, ladder_ratio, level_ladder, sample_efficiency
 from stablegrasp.learning.settings import TrainSettings
 from stablegrasp.learning.trainer import SELECTED_WEIGHTS, Trainer
 from stablegrasp.method import VARIANTS, Method
@@ -370,15 +370,22 @@ def _write_table(results: dict[str, Any], path: Path) -> None:
 
 def _efficiency_rows(results: dict[str, Any]) -> list[str]:
     """Sample efficiency by the training grasp success in clutter, each variant against ours."""
-    pairs = [(name, variant, r) for name, per_set in results["sets"].items()
+    def highest(ladder: dict[str, Any]) -> str:
+        reached = [lv for lv, a in ladder["actions"].items() if a is not None]
+        return f"{100 * float(max(reached, key=float)):.0f}%" if reached else "none"
+
+    pairs = [(name, variant, r, per_set["variants"]) for name, per_set in results["sets"].items()
              for variant, r in per_set.get("sample_efficiency", {}).items()]
     if not pairs:
         return []
+    levels = ", ".join(f"{100 * lv:.0f}" for lv in GRASP_LEVELS)
     rows = ["", "Sample efficiency: training actions until the rolling grasp success in clutter (200 grasps) first "
-            "reaches the highest level of 40, 50, ..., 90% that both runs reach above their first full window.", "",
+            f"reaches the highest level of {levels}% that both runs reach above their first full window "
+            "(where there is none, the highest level each reached).", "",
             "| set | against | level | ours' actions | its actions | ratio (ours / it) |", "| --- " * 6 + "|"]
-    for name, variant, r in pairs:
-        rows.append(f"| {name} | {variant} | no shared level |  |  |  |" if r is None else
+    for name, variant, r, rows_of_set in pairs:
+        rows.append(f"| {name} | {variant} | no shared level (ours {highest(rows_of_set['ours']['grasp_ladder'])}, "
+                    f"{variant} {highest(rows_of_set[variant]['grasp_ladder'])}) |  |  |  |" if r is None else
                     f"| {name} | {variant} | {100 * r['level']:.0f}% | {r['ours_actions']} | {r['other_actions']} "
                     f"| {r['ratio']:.2f} |")
     return rows

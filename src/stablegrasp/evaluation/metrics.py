@@ -105,12 +105,13 @@ def _rolling(success: Sequence[bool], window: int) -> np.ndarray:
     return (counts[window:] - counts[:-window]) / window
 
 
-GRASP_LEVELS = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+GRASP_LEVELS = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 
 
 def level_ladder(success: Sequence[bool], end_action: Sequence[int], window: int = 200,
                  levels: Sequence[float] = GRASP_LEVELS) -> dict[str, Any]:
-    """Training actions to each rolling-success level, and the first full window's rate.
+    """Training actions to each rolling-success level (None: never reached), and the first full
+    window's rate.
 
     A level at or below the first full window is reached before the curve can show learning (the
     action count is only the cost of the first ``window`` events): :func:`ladder_ratio` skips it.
