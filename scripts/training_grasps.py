@@ -17,7 +17,7 @@ import json
 from collections import Counter
 from pathlib import Path
 
-from stablegrasp.learning.outcomes import read_log, run_log
+from stablegrasp.learning.outcomes import outcome_of, read_log, run_log
 
 
 def summarise(run: Path, after: int) -> dict:
@@ -30,7 +30,7 @@ def summarise(run: Path, after: int) -> dict:
         if line["step"] <= after or line["primitive"] != "grasp" or line["explored"]:
             continue
         pushed = prev["episode"] == line["episode"] and prev["primitive"] == "push"
-        split["after_a_push" if pushed else "first_or_after_a_grasp"][line["grasp_outcome"]] += 1
+        split["after_a_push" if pushed else "first_or_after_a_grasp"][outcome_of(line)] += 1
     grasps_by_step, made = {}, 0
     for line in lines:
         made += line["primitive"] == "grasp"

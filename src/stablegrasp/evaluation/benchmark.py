@@ -285,7 +285,9 @@ def summarise_run(run_dir: Path) -> dict[str, Any]:
 def _training_log(run_dir: Path) -> tuple[list[dict[str, Any]], list[tuple[int, bool, int]], list[tuple[int, bool]]]:
     """A run's action log: its lines, its episodes as (last action, target held, phase) in order, and
     its clutter grasps (phase 2) as (action, held the target)."""
-    lines = [json.loads(x) for x in (run_dir / "actions.jsonl").read_text().splitlines() if x.strip()]
+    from stablegrasp.learning.outcomes import read_log
+
+    lines = read_log(run_dir / "actions.jsonl")
     episodes: dict[int, tuple[int, bool, int]] = {}
     for line in lines:  # an episode ends at a held target or at the budget: its last action tells which
         episodes[line["episode"]] = (line["step"], bool(line["target_held"]), line["phase"])

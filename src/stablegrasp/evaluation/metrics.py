@@ -89,7 +89,11 @@ def sample_efficiency(
     training action ``end_action``. Only full windows count, so a short run that never saw ``window``
     events gives None rather than a number from a handful of lucky ones.
     """
-    rolling = _rolling(success, window)
+    return _first_reach(_rolling(success, window), end_action, window, level)
+
+
+def _first_reach(rolling: np.ndarray, end_action: Sequence[int], window: int, level: float) -> int | None:
+    """The training action that ends the first full window whose rate is at least ``level``."""
     hits = np.nonzero(rolling >= level)[0]
     return int(end_action[hits[0] + window - 1]) if len(hits) else None
 
@@ -120,7 +124,7 @@ def level_ladder(success: Sequence[bool], end_action: Sequence[int], window: int
     return {
         "window": window,
         "first_window": float(rolling[0]) if len(rolling) else None,
-        "actions": {f"{lv:.1f}": sample_efficiency(success, end_action, window, lv) for lv in levels},
+        "actions": {f"{lv:.1f}": _first_reach(rolling, end_action, window, lv) for lv in levels},
     }
 
 
