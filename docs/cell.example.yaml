@@ -6,6 +6,7 @@
 
 objects: suspension            # object set whose heightmap, entropy and primitive settings apply
 hand_eye_file: hand_eye.yaml   # written by `stablegrasp real calibrate` (relative to this file)
+appearance_dir: appearance     # the empty cell and the class colours, written by `stablegrasp real teach`
 surface_z_m: 0.0               # world height of the surface heights are measured from
 surface_xy_m: []               # [x_min, x_max, y_min, y_max] of a bin's floor inside its walls; [] = a table
 

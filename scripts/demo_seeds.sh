@@ -1,15 +1,18 @@
 #!/usr/bin/env bash
 # The whole pipeline (perception -> task plan -> motion -> decisions) over demo seeds, one JSON each,
-# and their tally: scripts/demo_seeds.sh SET [FIRST] [LAST]  ->  benchmarks/demo/SET/{seed_S,summary}.json
+# and their tally: scripts/demo_seeds.sh SET [FIRST] [LAST] [VIEW]  ->  benchmarks/demo/SET/{seed_S,summary}.json
+# (VIEW side, the default; wrist: the wrist camera's taught overview, into benchmarks/demo-wrist/SET/)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-set_name=$1; first=${2:-0}; last=${3:-19}
+set_name=$1; first=${2:-0}; last=${3:-19}; view=${4:-side}
 out=benchmarks/demo/$set_name
-mkdir -p "$out" "runs/demo_seeds/$set_name"
+[ "$view" = side ] || out=benchmarks/demo-$view/$set_name
+mkdir -p "$out" "runs/demo_seeds/$view/$set_name"
 for s in $(seq "$first" "$last"); do
   rm -f "$out/seed_$s.json"  # a seed that fails now must not be tallied from an earlier run
-  .venv/bin/stablegrasp demo --objects "$set_name" --seed "$s" --no-gif --out "runs/demo_seeds/$set_name/$s" \
-    --json "$out/seed_$s.json" > "runs/demo_seeds/$set_name.$s.log" 2>&1 || echo "seed $s: exit $?"
+  .venv/bin/stablegrasp demo --objects "$set_name" --seed "$s" --no-gif --view "$view" \
+    --out "runs/demo_seeds/$view/$set_name/$s" --json "$out/seed_$s.json" > "runs/demo_seeds/$view/$set_name.$s.log" 2>&1 \
+    || echo "seed $s: exit $?"
 done
 .venv/bin/python - "$out" <<'PY'
 import json, sys

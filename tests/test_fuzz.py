@@ -305,6 +305,7 @@ def _commands(folder: Path, recording: Path) -> dict[str, list[str]]:
                              "--out", str(folder / "perception")],
         "real calibrate": ["real", "calibrate", "--config", str(EXAMPLE)],
         "real run": ["real", "run", "--dry-run", "--config", str(EXAMPLE), "--target-xy", "0", "0"],
+        "real teach": ["real", "teach", "--config", str(EXAMPLE), "--empty"],
         "record": ["record", "--objects", "teeth", "--seeds", "0", "--out", str(folder / "rec")],
         "real record": ["real", "record", "--config", str(EXAMPLE), "--out", str(folder / "realrec")],
         "real run --replay": ["real", "run", "--replay", str(recording), "--out", str(folder / "replay")],

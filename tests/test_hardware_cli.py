@@ -77,7 +77,7 @@ def test_run_without_devices_one_line_exit_2(tmp_path, capsys):
     assert main(args) == 2
     assert "cannot reach the Robotiq URCap" in _one_error_line(capsys)
     assert main(args + ["--target", "cap"]) == 2
-    assert "--target-xy" in _one_error_line(capsys)
+    assert "teach the empty cell first" in _one_error_line(capsys)
     # Checked before any device opens: the messages are the check's, not "cannot reach".
     for xy in (["nan", "inf"], ["100", "-100"]):
         assert main(args + ["--target-xy", *xy]) == 2

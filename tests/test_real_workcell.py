@@ -216,14 +216,9 @@ def test_a_dry_run_takes_one_decision_and_sends_no_motion(cell_files):
     assert sorted(p.name for p in out.glob("decision_*.png")) == ["decision_00.png"]
 
 
-@pytest.mark.parametrize("extra", [["--target", "spring"], ["--target", "spring", "--dry-run"]])
-def test_target_class_is_refused_in_one_line_before_any_device_opens(cell_files, capsys, extra):
-    args, opened, _, _ = cell_files
-    assert main(args(*extra)) == 2
-    err = _one_error_line(capsys)
-    assert "cannot classify" in err and "--target-xy X Y" in err and opened == []
+def test_a_class_target_on_a_replay_is_refused_in_one_line(capsys):
     assert main(["real", "run", "--replay", "no_such_recording", "--target", "spring"]) == 2
-    assert "cannot classify" in _one_error_line(capsys)
+    assert "--target-xy X Y (a class target needs the cell's taught overview)" in _one_error_line(capsys)
 
 
 def test_a_view_outside_the_workspace_is_refused_before_any_device_opens(cell_files, capsys):
@@ -233,3 +228,96 @@ def test_a_view_outside_the_workspace_is_refused_before_any_device_opens(cell_fi
     assert main(args("--target-xy", *map(str, TARGET), robot=robot)) == 2
     err = _one_error_line(capsys)
     assert "outside the workspace box" in err and "nothing was opened" in err and opened == []
+
+
+# -- a class target: the cell taught, then perception on the wrist camera's overview ---------------------
+
+CLASS_RGB = {"cap": (200, 37, 30), "shaft": (28, 66, 160), "spring": (180, 150, 20)}  # the models' hues
+TABLE_RGB = (120, 118, 110)
+
+
+class ColourBoxCamera(BoxCamera):
+    """BoxCamera with a colour image in the depth's pixels: grey table, box tops in ``paint[0]``."""
+
+    def __init__(self, boxes, pose, paint):
+        super().__init__(boxes, pose)
+        self.paint = paint
+
+    def capture_rgbd(self):
+        depth = self.capture()
+        rgb = np.zeros((*depth.shape, 3), np.uint8) + np.array(TABLE_RGB, np.uint8)
+        rgb[depth < self.pose()[2, 3] - 1e-6] = self.paint[0]  # nearer than the table: a box's top
+        return depth, rgb
+
+    def stop(self):
+        pass
+
+
+@pytest.fixture
+def taught_cell(cell_files, monkeypatch):
+    """cell_files, with `real teach`'s arm and camera the same fakes; ``paint[0]`` colours every box."""
+    from stablegrasp.hardware import real_cell, realsense, ur_arm
+
+    args, opened, boxes, out = cell_files
+    paint = [CLASS_RGB["cap"]]
+    fake_open = real_cell.open_cell
+
+    def devices(settings):
+        cell, control = _devices(settings, boxes)
+        cell.camera = ColourBoxCamera(boxes, cell.camera.pose, paint)
+        control.stopScript = control.disconnect = cell.arm._receive.disconnect = lambda: None
+        opened.append(control)
+        return cell
+
+    @contextlib.contextmanager
+    def open_cell(cfg, require_hand_eye=True):
+        with fake_open(cfg, require_hand_eye):
+            yield devices(cfg.robot)
+
+    teaching = {}
+    monkeypatch.setattr(real_cell, "open_cell", open_cell)
+    monkeypatch.setattr(ur_arm.URArm, "connect", classmethod(lambda cls, s, g: teaching.setdefault("cell", devices(s)).arm))
+    monkeypatch.setattr(realsense, "RealSenseCamera", lambda *a: teaching.pop("cell").camera)
+    config = args()[args().index("--config") + 1]
+    return args, opened, boxes, out, paint, ["real", "teach", "--config", config]
+
+
+def _teach(taught_cell, *classes):
+    _, _, boxes, _, paint, teach = taught_cell
+    kept = list(boxes)
+    boxes.clear()
+    assert main([*teach, "--empty"]) == 0
+    boxes.extend(kept)
+    for name in classes:
+        paint[0] = CLASS_RGB[name]
+        assert main([*teach, "--class", name]) == 0
+    paint[0] = CLASS_RGB["cap"]
+
+
+def test_real_run_finds_a_taught_class_in_the_overview_and_grasps_it(taught_cell, monkeypatch, capsys):
+    args, opened, boxes, out, _, _ = taught_cell
+    _teach(taught_cell, "cap", "shaft", "spring")
+    assert "every class taught" in capsys.readouterr().out
+    monkeypatch.setattr(Agent, "act", _grasps_at((N // 2, N // 2)))
+    assert main(args("--target", "cap")) == 0
+    run = json.loads((out / "run.json").read_text())
+    assert run["success"] and run["target_class"] == "cap" and run["actions"] == 1
+    np.testing.assert_allclose(run["center_xy"], TARGET, atol=0.01)  # where perception put the box
+    np.testing.assert_allclose(boxes, [PLACE[:2]], atol=1e-6)
+
+
+def test_a_class_target_on_an_untaught_cell_is_refused_before_any_device_opens(taught_cell, capsys):
+    args, opened, _, _, _, teach = taught_cell
+    assert main(args("--target", "cap")) == 2
+    assert "teach the empty cell first" in _one_error_line(capsys) and opened == []
+    assert main([*teach, "--class", "cap"]) == 2  # a colour needs the empty cell to tell the part from
+    assert "teach the empty cell first" in _one_error_line(capsys) and opened == []
+    _teach(taught_cell, "cap")
+    opened.clear()
+    capsys.readouterr()
+    assert main(args("--target", "cap")) == 2
+    assert "has not been taught shaft, spring" in _one_error_line(capsys) and opened == []
+    for command in (args("--target", "gear"), [*teach, "--class", "gear"]):
+        assert main(command) == 2
+        assert "not a class of the object set suspension (cap, shaft, spring)" in _one_error_line(capsys)
+    assert opened == []

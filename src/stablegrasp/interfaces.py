@@ -28,6 +28,13 @@ class DepthCamera(Protocol):
         """One depth image (H, W), metres along the optical axis; 0 or NaN where invalid."""
 
 
+class ColourDepthCamera(DepthCamera, Protocol):
+    """A depth camera that also gives a colour image in the depth's pixels (a RealSense aligned to colour)."""
+
+    def capture_rgbd(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """Depth (H, W) metres and RGB (H, W, 3) uint8 of one frame; RGB None when the camera has no colour."""
+
+
 @dataclass(frozen=True)
 class ArmState:
     joints: np.ndarray  # (6,) radians

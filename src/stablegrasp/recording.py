@@ -39,7 +39,6 @@ checks everything: a damaged or hand-edited recording is a :class:`UserError` of
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -51,13 +50,12 @@ from stablegrasp.config import MAX_CAMERA_PIXELS, MAX_SEED, OBJECT_SETS
 from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import Intrinsics, SurfaceBounds
 from stablegrasp.primitive import Primitive
-from stablegrasp.storage import atomic_write, write_json
-from stablegrasp.validation import from_plain
+from stablegrasp.storage import atomic_write, read_json, write_json
+from stablegrasp.validation import from_plain, rigid_transform
 
 FORMAT = "stablegrasp-recording"
 VERSION = 1
 INDEX = "recording.json"
-RIGID_TOLERANCE = 1e-3  # a pose's rotation may be this far from orthonormal (rounding of a calibration)
 PRIMITIVES = tuple(p.name.lower() for p in Primitive)  # as decisions are written
 
 
@@ -151,15 +149,7 @@ def read_recording(folder: Path) -> Recording:
         raise UserError(f"recording folder not found: {folder}")
     if not index.is_file():
         raise UserError(f"{folder}: no {INDEX}, not a recording")
-    try:
-        raw = json.loads(index.read_bytes().decode("utf-8"))
-    except UnicodeDecodeError:
-        raise UserError(f"{index}: not a text file (UTF-8 JSON expected)") from None
-    except json.JSONDecodeError as exc:
-        raise UserError(f"{index}: not valid JSON (line {exc.lineno})") from None
-    except RecursionError:
-        raise UserError(f"{index}: nested too deeply to be a recording") from None
-    header, frames = _parse(raw, str(index))
+    header, frames = _parse(read_json(index, "a recording"), str(index))
     for i, frame in enumerate(frames):
         for name in (frame.depth, frame.rgb):
             if name is not None and not (folder / name).is_file():
@@ -300,12 +290,7 @@ def _header(doc: _IndexDoc, where: str) -> Header:
 
 
 def _frame(doc: _FrameDoc, where: str) -> Frame:
-    pose = None if doc.world_T_camera is None else np.array(doc.world_T_camera)
-    if pose is not None:
-        rotation = pose[:3, :3]
-        if (not np.allclose(pose[3], [0, 0, 0, 1]) or not np.allclose(rotation.T @ rotation, np.eye(3), atol=RIGID_TOLERANCE)
-                or np.linalg.det(rotation) < 0):
-            raise UserError(f"{where}: world_T_camera must be a rigid transform (a rotation, a translation, last row 0 0 0 1)")
+    pose = None if doc.world_T_camera is None else rigid_transform(doc.world_T_camera, f"{where}: world_T_camera")
     if doc.scene_seed is not None:
         _in_range(doc.scene_seed, f"{where}: scene_seed", 0, MAX_SEED)
     if doc.decision is not None:

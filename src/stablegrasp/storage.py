@@ -1,4 +1,5 @@
-"""Files written so that nothing is lost: a reader (or a killed run) never sees half a file.
+"""Files written so that nothing is lost: a reader (or a killed run) never sees half a file; and
+JSON documents read with one clear error.
 
 Every result file, weights file and checkpoint goes through :func:`atomic_write`: write to a
 temporary file beside the target, flush and fsync, then ``os.replace`` it over the target (atomic on
@@ -95,6 +96,19 @@ def remove_stale_temporaries(folder: Path) -> list[Path]:
 def write_text(path: Path, text: str) -> None:
     """``text`` as UTF-8, written atomically."""
     atomic_write(path, lambda f: f.write(text.encode()))
+
+
+def read_json(path: Path, what: str) -> Any:
+    """The JSON document in ``path`` (a file the caller found), parsed; a UserError of one line for a
+    file that is not UTF-8 JSON. ``what``: what it should be, for the message ("a recording")."""
+    try:
+        return json.loads(Path(path).read_bytes().decode("utf-8"))
+    except UnicodeDecodeError:
+        raise UserError(f"{path}: not a text file (UTF-8 JSON expected)") from None
+    except json.JSONDecodeError as exc:
+        raise UserError(f"{path}: not valid JSON (line {exc.lineno})") from None
+    except RecursionError:
+        raise UserError(f"{path}: nested too deeply to be {what}") from None
 
 
 def write_json(path: Path, data: Any) -> None:

@@ -26,6 +26,8 @@ import types
 import typing
 from typing import Any, TypeVar
 
+import numpy as np
+
 from stablegrasp.errors import UserError
 
 T = TypeVar("T")
@@ -44,6 +46,20 @@ def from_plain(cls: type[T], raw: Any, where: str) -> T:
         raise UserError(f"{where}: missing setting {missing[0]!r}")
     hints = typing.get_type_hints(cls)
     return cls(**{name: _value(hints[name], value, f"{where}: {name}") for name, value in raw.items()})
+
+
+RIGID_TOLERANCE = 1e-3  # a pose's rotation may be this far from orthonormal (rounding of a calibration)
+
+
+def rigid_transform(rows: Any, where: str) -> np.ndarray:
+    """A 4x4 rigid transform (a rotation, a translation, last row 0 0 0 1) from ``rows`` (4 rows of 4
+    finite numbers, as :func:`from_plain` checks them), or a UserError naming ``where``."""
+    pose = np.array(rows, dtype=float)
+    rotation = pose[:3, :3]
+    if (not np.allclose(pose[3], [0, 0, 0, 1]) or not np.allclose(rotation.T @ rotation, np.eye(3), atol=RIGID_TOLERANCE)
+            or np.linalg.det(rotation) < 0):
+        raise UserError(f"{where} must be a rigid transform (a rotation, a translation, last row 0 0 0 1)")
+    return pose
 
 
 def _required(f: dataclasses.Field) -> bool:

@@ -46,6 +46,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--classes-by", choices=("learned", "shape"), default="learned",
                         help="perception: name classes with the set's shipped classifier where it has one "
                              "(default), or by colour and silhouette alone")
+    parser.add_argument("--view", choices=("side", "wrist"), default="side",
+                        help="perception: the side camera (default), or the wrist camera's overview with the "
+                             "empty cell and the class colours taught as on a real cell (`real teach`)")
     parser.add_argument("--json", type=Path, help="write the figures to this JSON file")
     parser.set_defaults(func=run)
 

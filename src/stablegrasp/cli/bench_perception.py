@@ -1,4 +1,6 @@
-"""`stablegrasp bench perception`: accuracy of side-camera perception on seeded scenes.
+"""`stablegrasp bench perception`: accuracy of perception on seeded scenes, from the side camera
+or (``--view wrist``) from the wrist camera's overview, taught as a real cell is
+(:class:`~stablegrasp.task.sim_workcell.WristOverview`).
 
 Each scene is loaded and settled in the simulated cell, rendered by the side camera at the size
 perception asks for the set (``side_image_size``: 640x480, or 1280x960 for small objects), and perceived with nothing but the image, the camera calibration, the empty cell's image and
@@ -47,7 +49,7 @@ def match_to_truth(truth: Sequence[ObjectState], detections: Sequence[Detection]
 def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
     from stablegrasp.cli.bench import one_thread
     from stablegrasp.config import config_to_dict, load_config
-    from stablegrasp.task.sim_workcell import SideView
+    from stablegrasp.task.sim_workcell import SideView, WristOverview
     from stablegrasp.world.scenes import make_scene
     from stablegrasp.world.sim import SimCell
 
@@ -57,7 +59,12 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
         print(f"warning: seeds {seeds.start}-{seeds.stop - 1} overlap the development seeds 1000-1099")
     cfg = load_config(args.objects, args.set)
     cell = SimCell(cfg, render_side=True)
-    view = SideView(cell, learned=args.classes_by == "learned")  # the empty cell, arm at home
+    if args.view == "wrist":
+        if args.classes_by == "learned" and cfg.name in ("teeth", "blocks"):
+            print("note: the wrist overview names classes by colour and silhouette (the classifiers learnt the side view)")
+        view: SideView | WristOverview = WristOverview(cell)  # taught on the empty cell and one part of each class
+    else:
+        view = SideView(cell, learned=args.classes_by == "learned")  # the empty cell, arm at home
 
     errors_mm: list[float] = []
     times_ms: list[float] = []
@@ -104,6 +111,9 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
         "perceive_cpu_ms_median": statistics.median(cpu_ms),
         "render_ms_median": statistics.median(render_ms),
         "match_gate_m": MATCH_GATE_M,
+        "view": args.view,
+        "taught_colours": ({k: [round(float(x), 4) for x in v] for k, v in sorted(view.class_colours.items())}
+                           if view.class_colours else None),
         "image_size": list(view.size),
         "resting": view.resting,
         "classes_by": "classifier" if view.classifier else "colour and silhouette",

@@ -1,9 +1,10 @@
 """`stablegrasp demo`: the whole pipeline on a default scene with the shipped weights.
 
     stablegrasp demo [--objects suspension] [--seed 0] [--target CLASS] [--targets N]
-                     [--policy pretrained] [--method ours] [--out DIR] [--json FILE] [--no-gif]
+                     [--policy pretrained] [--method ours] [--out DIR] [--json FILE] [--no-gif] [--view side|wrist]
 
-perception (side camera) -> task plan -> motion plan (OMPL) -> wrist heightmap -> push/grasp decision
+perception (side camera, or with ``--view wrist`` the wrist camera's overview taught as on a real
+cell) -> task plan -> motion plan (OMPL) -> wrist heightmap -> push/grasp decision
 -> primitive -> check -> ... -> target grasped and placed. Writes into DIR: ``episode.gif`` (side view
 beside the latest decision), ``decision_NN.png`` per decision, and ``summary.json`` (or --json FILE):
 the metrics of :mod:`stablegrasp.evaluation.metrics` over the targets pursued, each target's report, and, from the simulator's ground
@@ -40,6 +41,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("runs/demo"), help="output folder (default runs/demo)")
     p.add_argument("--json", type=Path, help="summary JSON (default OUT/summary.json)")
     p.add_argument("--no-gif", action="store_true", help="skip the episode GIF (faster)")
+    p.add_argument("--view", choices=("side", "wrist"), default="side",
+                   help="perception from the side camera (default), or from the wrist camera's overview, taught as "
+                        "a real cell is (`real teach`)")
     p.set_defaults(func=run)
 
 
@@ -69,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     scene = make_scene(cfg, args.seed, "clutter")
     sim = SimCell(cfg, render_side=True)
     recorder = EpisodeRecorder(sim.render_side) if not args.no_gif else None
-    cell = SimWorkcell(sim, scene, frame=recorder.frame if recorder else None)
+    cell = SimWorkcell(sim, scene, frame=recorder.frame if recorder else None, view=args.view)
     print(f"demo: {cfg.name} scene seed {args.seed}, {len(scene.objects)} objects, weights {weights}")
 
     def on_decision(step, heightmap, grid, action, pose):
@@ -127,7 +131,7 @@ def _summary(args: argparse.Namespace, cfg, agent, scene, cell, reports, checks:
         },
         "planning_time_s": cell.planning_times_s,
         "wall_time_s": wall_time_s,
-        "settings": {"policy": str(weights), "target": args.target, "config": config_to_dict(cfg)},
+        "settings": {"policy": str(weights), "target": args.target, "view": args.view, "config": config_to_dict(cfg)},
         "version": __version__,
     }
 

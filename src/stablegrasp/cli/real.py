@@ -2,6 +2,7 @@
 
     stablegrasp real check     --config cell.yaml [--camera-only] [--out DIR]
     stablegrasp real calibrate --config cell.yaml [--recorded VIEWS_YAML] [--method M] [--out DIR]
+    stablegrasp real teach     --config cell.yaml (--empty | --class NAME)
     stablegrasp real record    --config cell.yaml --out DIR [--frames N] [--target-xy X Y]
     stablegrasp real run       --config cell.yaml [--dry-run] [--target CLASS | --target-xy X Y]
                                [--policy pretrained|RUN_DIR|FILE] [--method ours|vpg] [--out DIR]
@@ -9,9 +10,10 @@
 
 A device that cannot be reached, a safety stop or a refused motion ends the command with one line on
 stderr and exit code 2. ``run`` is the task planner on the cell
-(:class:`~stablegrasp.task.real_workcell.RealWorkcell`); ``--target CLASS`` is refused, before any
-device opens, for want of a classifier of the real objects (the module's docstring says what is
-missing): give the target's place, ``--target-xy``. ``run --replay`` reads a recording
+(:class:`~stablegrasp.task.real_workcell.RealWorkcell`), on the target's place (``--target-xy``) or
+on a class (``--target CLASS``) that perception finds in the wrist camera's overview once ``teach``
+has recorded the empty cell and each class's colour (:mod:`stablegrasp.perception.teaching`).
+``run --replay`` reads a recording
 (:mod:`stablegrasp.recording`) instead of the cell and opens no device, so it takes no ``--config``:
 the recording carries the object set, the camera and the work surface. See docs/real-cell.md.
 """
@@ -21,8 +23,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from stablegrasp.cli.real_cell import run_calibrate, run_check, run_demo
+from stablegrasp.cli.real_cell import run_calibrate, run_check, run_demo, run_teach
 from stablegrasp.cli.real_recordings import MAX_FRAMES, run_record, run_replay
+from stablegrasp.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -38,6 +41,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     calibrate.add_argument("--recorded", type=Path, help="solve from recorded views (views.yaml) instead of moving")
     calibrate.add_argument("--method", default="auto", help="auto (best residual) or tsai|park|horaud|andreff|daniilidis")
     calibrate.set_defaults(func=run_calibrate)
+
+    teach = actions.add_parser("teach", help="teach perception the empty cell, then each class's colour")
+    what = teach.add_mutually_exclusive_group(required=True)
+    what.add_argument("--empty", action="store_true", help="the empty cell, from the overview (first, and after "
+                                                           "the camera or the lights changed)")
+    what.add_argument("--class", dest="class_name", metavar="NAME", help="one part of this class alone on the work surface")
+    teach.set_defaults(func=run_teach)
 
     record = actions.add_parser("record", help="record wrist camera frames (depth, colour, pose) for replay")
     record.add_argument("--frames", type=int, default=1, help=f"how many frames (1..{MAX_FRAMES}, default 1)")
@@ -56,7 +66,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     demo.add_argument("--method", default="ours", choices=("ours", "vpg"))
     demo.set_defaults(func=_run)
 
-    for p in (check, calibrate, record, demo):
+    for p in (check, calibrate, teach, record, demo):
         # run takes --config or --replay (checked in run_demo: argparse cannot say "one of, unless")
         p.add_argument("--config", required=p is not demo, type=Path, help="the cell's settings (cell.yaml)")
     for p in (check, calibrate, demo):
@@ -66,7 +76,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     """`real run`: on the cell's devices, or on a recording with ``--replay``."""
-    from stablegrasp.task.real_workcell import refuse_class_target
-
-    refuse_class_target(args.target)  # before any device opens or any recording is read
+    if args.replay is not None and args.target is not None:
+        raise UserError(f"--target {args.target}: a replay decides on each recorded frame's heightmap; give the "
+                        "target's place, --target-xy X Y (a class target needs the cell's taught overview)")
     return (run_replay if args.replay is not None else run_demo)(args)

@@ -8,9 +8,10 @@ Only wiring and reports here: `real run` is the task planner (:mod:`stablegrasp.
 from __future__ import annotations
 
 import argparse
+import contextlib
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import cv2
 import numpy as np
@@ -35,6 +36,31 @@ def _hardware_errors_are_user_errors(func):
             raise UserError(f"{type(exc).__name__}: {exc}") from None
 
     return wrapped
+
+
+class NoGripper:
+    """For commands that move the arm or read its pose and open no gripper (`real record`, `real
+    teach`): nothing there may ask for one."""
+
+    def __init__(self, command: str) -> None:
+        self.command = command
+
+    def _none(self) -> NoReturn:
+        from stablegrasp.hardware.errors import HardwareError
+
+        raise HardwareError(f"{self.command} opened no gripper")
+
+    def open_gripper(self) -> None:
+        self._none()
+
+    def close_gripper(self) -> bool:
+        self._none()
+
+    def opening_m(self) -> float:
+        self._none()
+
+    def object_detected(self) -> bool:
+        self._none()
 
 
 def _heightmap_png(path: Path, heightmap: np.ndarray, max_height_m: float) -> None:
@@ -201,6 +227,69 @@ def run_calibrate(args: argparse.Namespace) -> int:
 
 
 @_hardware_errors_are_user_errors
+def run_teach(args: argparse.Namespace) -> int:
+    """`real teach`: one frame of the wrist camera's overview (:mod:`stablegrasp.perception.teaching`),
+    of the empty cell (``--empty``) or of one part of a class alone (``--class NAME``), into the cell's
+    ``appearance_dir``. Opens the arm, to move the camera there, and the camera; never the gripper.
+    Everything is checked before a device opens: the class, the hand-eye file, the overview's view,
+    and, for a class, the empty cell taught before."""
+    from stablegrasp.config import load_config
+    from stablegrasp.hardware.cell_config import load_cell_config
+    from stablegrasp.hardware.handeye import load_hand_eye
+    from stablegrasp.hardware.realsense import RealSenseCamera
+    from stablegrasp.hardware.ur_arm import URArm
+    from stablegrasp.hardware.wrist_view import view_joints
+    from stablegrasp.perception.teaching import INDEX, OVERVIEW_XY, Appearance, read_appearance, write_appearance
+    from stablegrasp.task.real_workcell import check_view
+    from stablegrasp.world.scenes import object_models
+
+    cfg = load_cell_config(args.config)
+    objects = load_config(cfg.objects)
+    folder = cfg.path(cfg.appearance_dir)
+    check_output(folder, "appearance_dir", folder=True)
+    taught = old = None
+    if args.class_name is None and (folder / INDEX).is_file():
+        old = read_appearance(folder, objects.name)  # its colours are kept: a damaged one stops here
+    if args.class_name is not None:
+        classes = sorted({m.class_name for m in object_models(objects)})
+        if objects.name == "blocks":
+            raise UserError("--class: VPG's blocks wear palette colours, not class colours: teach the empty cell only")
+        if args.class_name not in classes:
+            raise UserError(f"--class {args.class_name}: not a class of the object set {objects.name} ({', '.join(classes)})")
+        taught = read_appearance(folder, objects.name)
+    flange_T_camera = load_hand_eye(cfg.path(cfg.hand_eye_file))
+    check_view(cfg, objects, flange_T_camera, OVERVIEW_XY)
+    with contextlib.ExitStack() as stack:
+        arm = URArm.connect(cfg.robot, NoGripper("real teach"))
+        stack.callback(arm.disconnect)
+        camera = RealSenseCamera(cfg.camera, arm.flange_pose, flange_T_camera)
+        stack.callback(camera.stop)
+        arm.move_joints(view_joints(arm, flange_T_camera, OVERVIEW_XY, cfg.surface_z_m,
+                                    objects.camera.capture_height_m)[None])
+        arm.wait(0.5)  # let the arm settle before the exposure
+        _, rgb = camera.capture_rgbd()
+        intrinsics, pose = camera.intrinsics, camera.pose()
+    if rgb is None:
+        raise UserError("the wrist camera gives no colour image: set camera.align_to: color in the cell's settings")
+    if taught is None:
+        kept = {} if old is None else old.colours
+        taught = Appearance(objects.name, intrinsics, pose, rgb, kept, {} if old is None else old.pixels)
+        note = f"; kept the colours of {len(kept)} classes (teach them again if the lights changed)" if kept else ""
+        print(f"empty cell: {intrinsics.width}x{intrinsics.height} from the overview, camera at "
+              f"{np.round(pose[:3, 3], 3).tolist()} m{note}")
+    else:
+        taught.check_view(intrinsics, pose)
+        taught = taught.taught(args.class_name, rgb)
+        print(f"{args.class_name}: chromaticity {np.round(taught.colours[args.class_name], 3).tolist()} "
+              f"over {taught.pixels[args.class_name]} pixels")
+    write_appearance(folder, taught)
+    classes = sorted({m.class_name for m in object_models(objects)})
+    missing = [] if objects.name == "blocks" else taught.missing(classes)
+    print(f"-> {folder}: " + (f"still to teach: {', '.join(missing)}" if missing else "every class taught"))
+    return 0
+
+
+@_hardware_errors_are_user_errors
 def run_demo(args: argparse.Namespace) -> int:
     """`real run` on the cell: the task planner on a :class:`~stablegrasp.task.real_workcell.RealWorkcell`
     (``--dry-run``: one decision, every motion checked and recorded, none sent). Writes a decision
@@ -213,16 +302,18 @@ def run_demo(args: argparse.Namespace) -> int:
     from stablegrasp.hardware.real_cell import open_cell
     from stablegrasp.policy.agent import Agent, resolve_policy
     from stablegrasp.task.planner import TaskPlanner
-    from stablegrasp.task.real_workcell import RealWorkcell, check_view, target_centre
+    from stablegrasp.perception.teaching import OVERVIEW_XY
+    from stablegrasp.task.real_workcell import RealWorkcell, check_view, class_target_view, target_centre
 
     if args.config is None:
         raise UserError("give the cell's settings, --config cell.yaml (or decide on a recording: --replay DIR)")
     cfg = load_cell_config(args.config)
     objects = load_config(cfg.objects)
-    centre = target_centre(args.target_xy, cfg)
+    view = None if args.target is None else class_target_view(args.target, objects, cfg.path(cfg.appearance_dir))
+    centre = None if view is not None else target_centre(args.target_xy, cfg)
     check_output(args.out, "--out", folder=True)
     flange_T_camera = load_hand_eye(cfg.path(cfg.hand_eye_file))
-    check_view(cfg, objects, flange_T_camera, centre)
+    check_view(cfg, objects, flange_T_camera, OVERVIEW_XY if centre is None else centre)
     agent = Agent.load(resolve_policy(args.policy, objects.name, args.method), objects)
     args.out.mkdir(parents=True, exist_ok=True)
     plan = objects.replace(action_budget=1) if args.dry_run else objects  # a dry run changes nothing: one decision
@@ -232,28 +323,37 @@ def run_demo(args: argparse.Namespace) -> int:
 
     with open_cell(cfg) as cell:
         arm = DryRunArm(cell.arm) if args.dry_run else cell.arm
-        workcell = RealWorkcell(arm, cell.camera, cfg, objects, flange_T_camera, centre)
-        reports = TaskPlanner(workcell, agent, plan, on_decision=on_decision).run()
+        workcell = RealWorkcell(arm, cell.camera, cfg, objects, flange_T_camera, centre, view)
+        reports = TaskPlanner(workcell, agent, plan, on_decision=on_decision).run(args.target)
         motions = arm.motions if isinstance(arm, DryRunArm) else None
-    report = _run_report(args.dry_run, centre, reports, motions)
+    report = _run_report(args.dry_run, centre, args.target, reports, motions)
     write_json(args.out / "run.json", report)
     print(f"{'dry run' if args.dry_run else 'run'}: {report['actions']} action(s), target grasped and placed: "
           f"{report['success']} -> {args.out / 'run.json'}")
     return 0
 
 
-def _run_report(dry_run: bool, centre: tuple[float, float], reports: list[TargetReport],
-                motions: list[dict[str, Any]] | None) -> dict[str, Any]:
+def _run_report(dry_run: bool, centre: tuple[float, float] | None, target_class: str | None,
+                reports: list[TargetReport], motions: list[dict[str, Any]] | None) -> dict[str, Any]:
     """run.json: the target's outcome and, per action, the planner's step record (``held``: the
-    gripper held something after the lift); a dry run adds the motions it would have made."""
+    gripper held something after the lift); a dry run adds the motions it would have made. The
+    target is ``--target-xy`` (``target_xy``), or a class (``target_class``, and where perception
+    put the object pursued, ``center_xy``, and its ``id``; no steps when it saw none)."""
     from dataclasses import asdict
 
-    (target,) = reports  # the one target of --target-xy: the workcell always reports it at first
-    # The planner's report, less what perception would have said (the workcell's target is --target-xy).
-    outcome = {k: v for k, v in asdict(target).items() if k not in ("target_id", "class_name", "center_xy")}
+    if not reports:  # perception saw no object of the class
+        return {"dry_run": dry_run, "target_class": target_class, "success": False, "actions": 0,
+                "ended": f"no {target_class} seen", "steps": [], **({"motions": motions} if motions is not None else {})}
+    (target,) = reports  # one target: --target-xy's, which the workcell always reports, or the class's nearest
+    outcome = asdict(target)
+    ids = {k: outcome.pop(k) for k in ("target_id", "class_name", "center_xy")}
     for step in outcome["steps"]:
         step["held"] = step.pop("holding")
-    report = {"dry_run": dry_run, "target_xy": centre, **outcome}
+    if centre is not None:
+        report = {"dry_run": dry_run, "target_xy": centre, **outcome}
+    else:
+        report = {"dry_run": dry_run, "target_class": target_class, "id": ids["target_id"],
+                  "center_xy": ids["center_xy"], **outcome}
     if motions is not None:
         report["motions"] = motions
     return report

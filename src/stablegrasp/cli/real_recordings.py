@@ -6,12 +6,13 @@ from __future__ import annotations
 import argparse
 import contextlib
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, NoReturn
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from stablegrasp.cli.checks import check_range
 from stablegrasp.cli.real_cell import (
+    NoGripper,
     _axis_on_surface,
     _camera_line,
     _check_target_xy,
@@ -26,28 +27,6 @@ if TYPE_CHECKING:  # imported where used: `stablegrasp real check` should not wa
     from stablegrasp.recording import Frame, Recording
 
 MAX_FRAMES = 10_000
-
-
-def _no_gripper() -> NoReturn:
-    from stablegrasp.hardware.errors import HardwareError
-
-    raise HardwareError("real record opened no gripper")
-
-
-class _NoGripper:
-    """`real record` reads where the arm is and opens no gripper: nothing there may ask for one."""
-
-    def open_gripper(self) -> None:
-        _no_gripper()
-
-    def close_gripper(self) -> bool:
-        _no_gripper()
-
-    def opening_m(self) -> float:
-        _no_gripper()
-
-    def object_detected(self) -> bool:
-        _no_gripper()
 
 
 @_hardware_errors_are_user_errors
@@ -72,7 +51,7 @@ def run_record(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         if calibrated:
             flange_T_camera = load_hand_eye(hand_eye)
-            arm = URArm.connect(cfg.robot, _NoGripper())
+            arm = URArm.connect(cfg.robot, NoGripper("real record"))
             stack.callback(arm.disconnect)
             camera = RealSenseCamera(cfg.camera, arm.flange_pose, flange_T_camera)
         else:

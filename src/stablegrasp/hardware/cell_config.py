@@ -199,6 +199,7 @@ class CellConfig:
 
     objects: str = "suspension"  # object set whose heightmap, entropy and primitive settings apply
     hand_eye_file: str = "hand_eye.yaml"  # written by `stablegrasp real calibrate`
+    appearance_dir: str = "appearance"  # the empty cell and the class colours, written by `stablegrasp real teach`
     surface_z_m: float = 0.0  # world height the heightmap measures from (table top; bin floor for bins)
     # [x_min, x_max, y_min, y_max] metres: the work surface, e.g. a bin's floor inside its walls; only
     # points over it enter heightmaps (the walls are fixture). Empty: no limit (a table).

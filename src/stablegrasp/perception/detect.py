@@ -27,8 +27,8 @@ keeps them stable from one image to the next.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import cv2
@@ -136,6 +136,7 @@ def perceive(
     *,
     resting: str = "built",
     classifier: Classifier | None = None,
+    class_colours: Mapping[str, np.ndarray] | None = None,
 ) -> list[Detection]:
     """Every object of ``object_set``'s classes in the side image ``rgb`` (H, W, 3) uint8.
 
@@ -145,11 +146,13 @@ def perceive(
     ``"built"`` (as modelled) or ``"stable"`` (on any stable face), see
     :mod:`stablegrasp.perception.appearance`. ``classifier``: the learned class of each instance
     (:mod:`stablegrasp.perception.classifier`); without it, colour and silhouette pick the class.
+    ``class_colours``: chromaticities (3,) that replace the models' own for the classes named, as a
+    real cell's camera sees them under its lights (:mod:`stablegrasp.perception.teaching`).
     """
     if rgb.shape != background.shape or rgb.shape[:2] != (intrinsics.height, intrinsics.width):
         raise ValueError(f"image {rgb.shape}, background {background.shape} and intrinsics disagree")
     camera = world_T_camera[:3, 3]
-    groups = _class_groups(object_set, camera, surface_z, resting, colours)
+    groups = _class_groups(object_set, camera, surface_z, resting, colours, class_colours)
     labels = _colour_labels(rgb, background, groups)
     side_m = classifier.side_m if classifier else crop_side_m(object_set, world_T_camera, surface_z, resting)
     instances: list[_Instance] = []
@@ -185,8 +188,8 @@ def crop_side_m(object_set: Sequence[ObjectModel], world_T_camera: np.ndarray, s
     return CROP_MARGIN * max(p.length for c in classes for p in c.poses)
 
 
-# The last object set's class models, and its colour groups by palette.
-_cached: list[tuple[tuple, list[ClassModel], dict[bytes | None, list[_Group]]]] = []
+# The last object set's class models, and its colour groups by palette and taught colours.
+_cached: list[tuple[tuple, list[ClassModel], dict[tuple, list[_Group]]]] = []
 
 
 def _class_models(object_set: Sequence[ObjectModel], camera: np.ndarray, surface_z: float, resting: str) -> list[ClassModel]:
@@ -201,15 +204,19 @@ def _class_models(object_set: Sequence[ObjectModel], camera: np.ndarray, surface
 
 
 def _class_groups(object_set: Sequence[ObjectModel], camera: np.ndarray, surface_z: float, resting: str,
-                  colours: np.ndarray | None) -> list[_Group]:
-    """The colour groups of :func:`_class_models`, remembered with them: comparing a dozen classes'
-    colours pair by pair costs a few milliseconds an image."""
+                  colours: np.ndarray | None, class_colours: Mapping[str, np.ndarray] | None = None) -> list[_Group]:
+    """The colour groups of :func:`_class_models` (their colours replaced by ``class_colours``'),
+    remembered with them: comparing a dozen classes' colours pair by pair costs a few milliseconds an image."""
     classes = _class_models(object_set, camera, surface_z, resting)
-    palette = None if colours is None else np.asarray(colours, float).tobytes()
-    by_palette = _cached[0][2]
-    if palette not in by_palette:
-        by_palette[palette] = _groups(classes, colours)
-    return by_palette[palette]
+    taught = sorted((name, np.asarray(c, float).tobytes()) for name, c in (class_colours or {}).items())
+    key = (None if colours is None else np.asarray(colours, float).tobytes(), tuple(taught))
+    by_colours = _cached[0][2]
+    if key not in by_colours:
+        if class_colours:
+            classes = [replace(c, chromaticity=np.asarray(class_colours[c.name], float)) if c.name in class_colours
+                       else c for c in classes]
+        by_colours[key] = _groups(classes, colours)
+    return by_colours[key]
 
 
 def _lab(rgb: np.ndarray) -> np.ndarray:
@@ -253,18 +260,10 @@ def _groups(classes: list[ClassModel], colours: np.ndarray | None) -> list[_Grou
 
 def _colour_labels(rgb: np.ndarray, background: np.ndarray, groups: list[_Group]) -> np.ndarray:
     """Per pixel: index of its colour group, or -1 (background or no object colour)."""
-    # Lab only where the pixel differs from the reference at all: an unchanged pixel is background,
-    # and the conversion of the whole image costs more than the rest of this stage.
-    # Pixels by flat index (row * width + col): one index array gathers a third faster than two.
     width = rgb.shape[1]
-    pixels, reference = rgb.reshape(-1, 3), background.reshape(-1, 3)
-    rows, cols = nonzero_pixels(_packed(rgb) != _packed(background))
-    changed = rows * width + cols
-    differs = np.zeros(rgb.shape[:2], np.uint8)
-    differs.reshape(-1)[changed] = _length(_lab(pixels[changed] / 255.0) - _lab(reference[changed] / 255.0)) \
-        > FOREGROUND_DELTA
-    foreground = cv2.morphologyEx(differs, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
-    rows, cols = nonzero_pixels(foreground)  # colours of the foreground only: a small part of the image
+    pixels = rgb.reshape(-1, 3)
+    mask = foreground(rgb, background)
+    rows, cols = nonzero_pixels(mask)  # colours of the foreground only: a small part of the image
     flat = rows * width + cols
     values = pixels[flat]
     colours, of = _distinct(values)
@@ -276,7 +275,7 @@ def _colour_labels(rgb: np.ndarray, background: np.ndarray, groups: list[_Group]
     clipped_colour = colours.max(axis=-1, initial=0) >= CLIPPED
     keep_colour = (distance.min(axis=-1, initial=np.inf) <= CHROMA_GATE) & ~clipped_colour
     label_colour = np.argmin(distance, axis=-1) if len(groups) else np.zeros(len(colours), int)
-    labels = np.full(foreground.shape, -1, np.int16)
+    labels = np.full(mask.shape, -1, np.int16)
     clipped, keep = clipped_colour[of], keep_colour[of]
     labels.reshape(-1)[flat[keep]] = label_colour[of[keep]]
     if clipped.any():
@@ -294,6 +293,21 @@ def _colour_labels(rgb: np.ndarray, background: np.ndarray, groups: list[_Group]
         fill = reach[r, c] <= CLIPPED_REACH_PX
         window[r[fill], c[fill]] = seeds[nearest[r[fill], c[fill]]]
     return labels
+
+
+def foreground(rgb: np.ndarray, background: np.ndarray) -> np.ndarray:
+    """(H, W) uint8, 1 where the image (H, W, 3) RGB differs from the empty cell's: a CIE Lab
+    distance above ``FOREGROUND_DELTA``, opened by a 2x2 square so that single pixels of noise drop out."""
+    # Lab only where the pixel differs from the reference at all: an unchanged pixel is background,
+    # and the conversion of the whole image costs more than the rest of this stage.
+    # Pixels by flat index (row * width + col): one index array gathers a third faster than two.
+    pixels, reference = rgb.reshape(-1, 3), background.reshape(-1, 3)
+    rows, cols = nonzero_pixels(_packed(rgb) != _packed(background))
+    changed = rows * rgb.shape[1] + cols
+    differs = np.zeros(rgb.shape[:2], np.uint8)
+    differs.reshape(-1)[changed] = _length(_lab(pixels[changed] / 255.0) - _lab(reference[changed] / 255.0)) \
+        > FOREGROUND_DELTA
+    return cv2.morphologyEx(differs, cv2.MORPH_OPEN, np.ones((2, 2), np.uint8))
 
 
 def _distinct(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

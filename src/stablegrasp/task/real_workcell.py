@@ -18,26 +18,26 @@ centre of the work surface, z up, metres), as everywhere (:mod:`stablegrasp.inte
   reads as none), and only after the fingers stopped on something while closing.
 - ``place_held``: :func:`~stablegrasp.world.primitives.place` at ``robot.place_pose``; a refused place
   leaves an object in the gripper, so it stops the run (MotionRefused) instead of going on.
-- ``look``: the target the user placed with ``--target-xy``, as one detection of class
-  ``unknown``, until a grasp has held something and it has been placed. No camera here tells the
-  target from a neighbour, so a placed object is taken to be gone from there and the planner decides
-  whether it was the target (the grasp was on the occupied region at the heightmap's centre); if it
-  was not, the planner goes on at the target's last place, where the heightmap still shows it.
+- ``look``: with a taught cell (:mod:`stablegrasp.perception.teaching`, ``stablegrasp real teach``),
+  the wrist camera's overview: the camera moved ``capture_height_m`` above the work surface's centre,
+  one colour frame, checked to be from the pose the empty cell was taught from, and
+  :class:`~stablegrasp.task.views.TaughtView`'s perception on it (``real run --target CLASS``).
+  Otherwise the target the user placed with ``--target-xy``, as one detection of class ``unknown``,
+  until a grasp has held something and it has been placed: with no camera to tell the target from a
+  neighbour, a placed object is taken to be gone from there and the planner decides whether it was
+  the target (the grasp was on the occupied region at the heightmap's centre); if it was not, the
+  planner goes on at the target's last place, where the heightmap still shows it.
 
-``--target CLASS`` is refused (:func:`refuse_class_target`), before any device opens. The wrist
-camera does give a colour image in the depth's pixels, with its pose (``camera.align_to: color``),
-but :func:`stablegrasp.perception.detect.perceive` needs two things the real cell does not have:
-the same camera's image of the *empty* cell from the same pose (its foreground is the colour
-difference from it; the simulator renders one before loading the objects, see
-:class:`~stablegrasp.task.sim_workcell.SideView`), and the objects' colours as that camera sees them
-(its class prototypes are the models' rendered RGB, :mod:`stablegrasp.perception.appearance`, not the
-real parts' under the cell's lights). Classifying on the wrist camera would need both recorded and a
-check on real images; until then the target is given by its place.
+``--target CLASS`` needs the cell taught: the empty cell and every class of the set
+(:func:`class_target_view`, before any device opens). The shipped classifiers learnt the simulated
+side camera's view, so the taught overview names classes by colour and silhouette: well on sets of
+distinct colours (suspension, YCB), not on parts of one colour told apart by shape alone (teeth).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Protocol
 
 import numpy as np
@@ -46,14 +46,17 @@ from stablegrasp.config import ObjectSetConfig
 from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import HeightmapGrid, SurfaceBounds
 from stablegrasp.hardware.cell_config import CellConfig, pose_matrix
-from stablegrasp.hardware.errors import MotionRefused
+from stablegrasp.hardware.errors import DeviceUnavailable, MotionRefused
 from stablegrasp.hardware.wrist_view import ViewingArm, view_joints, view_tcp, wrist_heightmap
-from stablegrasp.interfaces import DepthCamera
+from stablegrasp.interfaces import ColourDepthCamera
 from stablegrasp.perception.detect import Detection
+from stablegrasp.perception.teaching import OVERVIEW_XY, read_appearance
 from stablegrasp.primitive import Primitive
 from stablegrasp.task.planner import GraspResult
+from stablegrasp.task.views import TaughtView
 from stablegrasp.world import primitives
 from stablegrasp.world.primitives import PlanningArm, PrimitiveResult
+from stablegrasp.world.scenes import object_models
 
 UNKNOWN_CLASS = "unknown"  # the class of a target given by its place
 
@@ -62,12 +65,18 @@ class CellArm(PlanningArm, ViewingArm, Protocol):
     """The arm a RealWorkcell drives: :class:`~stablegrasp.hardware.ur_arm.URArm` or a dry run's."""
 
 
-def refuse_class_target(target: str | None) -> None:
-    """A UserError for ``--target CLASS``: the real cell has no classifier (see the module docstring)."""
-    if target is not None:
-        raise UserError(f"--target {target}: the real cell cannot classify objects (perception compares a colour "
-                        "image with the same camera's image of the empty cell and the models' rendered colours, and "
-                        "the cell records neither); give the target's centre with --target-xy X Y")
+def class_target_view(target: str, objects: ObjectSetConfig, appearance_dir: Path) -> TaughtView:
+    """The taught overview for ``--target CLASS``: a UserError, before any device opens, when the
+    class is not one of the set's, or the cell has not been taught the empty cell and every class."""
+    classes = sorted({m.class_name for m in object_models(objects)})
+    if target not in classes:
+        raise UserError(f"--target {target}: not a class of the object set {objects.name} ({', '.join(classes)})")
+    appearance = read_appearance(appearance_dir, objects.name)
+    missing = [] if objects.name == "blocks" else appearance.missing(classes)  # blocks wear a palette
+    if missing:
+        raise UserError(f"--target {target}: the cell has not been taught {', '.join(missing)}: teach each class "
+                        "with one part under the camera (stablegrasp real teach --class NAME)")
+    return TaughtView(objects, appearance)
 
 
 def target_centre(target_xy: Sequence[float] | None, cfg: CellConfig) -> tuple[float, float]:
@@ -96,16 +105,21 @@ def check_view(cfg: CellConfig, objects: ObjectSetConfig, flange_T_camera: np.nd
 class RealWorkcell:
     """A :class:`~stablegrasp.task.planner.Workcell` over a real cell's arm and wrist camera.
 
-    ``flange_T_camera``: the hand-eye result (4x4); ``target_xy``: the target's centre, world metres,
-    checked by :func:`target_centre` and :func:`check_view`.
+    ``flange_T_camera``: the hand-eye result (4x4). Either ``view``, the taught overview
+    (:func:`class_target_view`), or ``target_xy``, the target's centre, world metres, checked by
+    :func:`target_centre`; either way the views were checked by :func:`check_view`.
     """
 
-    def __init__(self, arm: CellArm, camera: DepthCamera, cfg: CellConfig, objects: ObjectSetConfig,
-                 flange_T_camera: np.ndarray, target_xy: tuple[float, float]) -> None:
+    def __init__(self, arm: CellArm, camera: ColourDepthCamera, cfg: CellConfig, objects: ObjectSetConfig,
+                 flange_T_camera: np.ndarray, target_xy: tuple[float, float] | None = None,
+                 view: TaughtView | None = None) -> None:
+        if (target_xy is None) == (view is None):
+            raise ValueError("give the target's place or a taught view, one of the two")
         self.arm, self.camera, self.cfg, self.objects = arm, camera, cfg, objects
         self._flange_T_camera = np.asarray(flange_T_camera, dtype=float)
+        self.view = view
         # Not seen by a camera: no pixels, no silhouette to compare.
-        self._target = Detection(0, UNKNOWN_CLASS, target_xy, 0, 0.0, 0.0)
+        self._target = None if target_xy is None else Detection(0, UNKNOWN_CLASS, target_xy, 0, 0.0, 0.0)
         self._placed = False
 
     @property
@@ -117,8 +131,17 @@ class RealWorkcell:
         return self.cfg.surface_bounds
 
     def look(self) -> list[Detection]:
-        """The target at ``--target-xy`` until a held object has been placed."""
-        return [] if self._placed else [self._target]
+        """What the taught overview shows now; without one, the target at ``--target-xy`` until a held
+        object has been placed."""
+        if self.view is None:
+            return [] if self._placed or self._target is None else [self._target]
+        if (reason := self.move_camera_above(OVERVIEW_XY)) is not None:
+            raise MotionRefused(f"cannot reach the overview to look: {reason}")
+        _, rgb = self.camera.capture_rgbd()
+        if rgb is None:
+            raise DeviceUnavailable("the wrist camera gives no colour image: set camera.align_to: color")
+        self.view.appearance.check_view(self.camera.intrinsics, self.camera.pose())
+        return self.view.detect(rgb, self.cfg.surface_z_m)
 
     def move_camera_above(self, xy: tuple[float, float]) -> str | None:
         try:

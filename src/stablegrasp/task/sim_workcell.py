@@ -18,19 +18,21 @@ from typing import Callable
 
 import numpy as np
 
+from stablegrasp.config import ObjectSetConfig
 from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import SurfaceBounds
 from stablegrasp.perception.classifier import shipped as shipped_classifier
-from stablegrasp.perception.detect import Detection, perceive, side_image_size
+from stablegrasp.perception.detect import Detection, side_image_size
+from stablegrasp.perception.teaching import OVERVIEW_XY, Appearance
 from stablegrasp.planning.motion import plan_joint_path
 from stablegrasp.planning.validity import CollisionChecker
 from stablegrasp.primitive import Primitive
 from stablegrasp.task.planner import GraspResult
+from stablegrasp.task.views import TaughtView, View
 from stablegrasp.world.cell import side_intrinsics
-from stablegrasp.world.objects.blocks import VPG_COLOURS
 from stablegrasp.world.objects.model import Scene
 from stablegrasp.world.primitives import PrimitiveResult
-from stablegrasp.world.scenes import ORIENTATION, object_models
+from stablegrasp.world.scenes import make_scene, object_models
 from stablegrasp.world.sim import SimCell
 
 FRAME_PERIOD_S = 0.25  # GIF frames along a planned motion, seconds of motion apart
@@ -60,9 +62,9 @@ class _RecordingArm:
         return recorded
 
 
-class SideView:
-    """Perception of the simulated side camera for one object set: the image size perception asks for,
-    the calibration at that size, the empty cell's reference image, the palette and resting poses.
+class SideView(View):
+    """Perception of the simulated side camera for one object set, at the image size perception asks
+    for the set (:func:`~stablegrasp.perception.detect.side_image_size`).
 
     Build it on a cell with no objects loaded and the arm at home (the reference image is taken then).
     ``learned``: name classes with the set's shipped classifier where the package has one
@@ -71,12 +73,10 @@ class SideView:
     """
 
     def __init__(self, sim: SimCell, *, learned: bool = True) -> None:
-        self.models = object_models(sim.cfg)
+        super().__init__(sim.cfg)
         self.size = side_image_size(self.models)
         self.intrinsics, self.world_T_camera = side_intrinsics(*self.size), sim.side_camera[1]
         self.background = sim.render_side(*self.size)
-        self.colours = VPG_COLOURS if sim.cfg.name == "blocks" else None  # blocks wear palette colours
-        self.resting = "built" if ORIENTATION[sim.cfg.name] == "built" else "stable"  # others land on any face
         self.classifier = shipped_classifier(sim.cfg.name) if learned else None
 
     def perceive(self, sim: SimCell) -> list[Detection]:
@@ -86,17 +86,66 @@ class SideView:
         """The side camera's image of the cell now, at the size perception asks for."""
         return sim.render_side(*self.size)
 
-    def detect(self, rgb: np.ndarray, surface_z: float) -> list[Detection]:
-        """Perception alone, on an image :meth:`render` took."""
-        return perceive(rgb, self.intrinsics, self.world_T_camera, self.models, surface_z, self.background,
-                        self.colours, resting=self.resting, classifier=self.classifier)
+
+class WristOverview(TaughtView):
+    """The wrist camera's overview of the simulated cell, taught as ``stablegrasp real teach`` teaches
+    a real one (:mod:`stablegrasp.perception.teaching`): the empty cell from the overview, then each
+    class's colour from ``TEACH_VIEWS`` scenes of one part of it alone, dropped anyhow (the
+    first such seeds from ``TEACH_SEED``), as a user shows a part lying each way. The colour image is the size the side camera's would be for the set. Blocks
+    wear their palette, not class colours: only the empty cell is taught for them.
+
+    Build it on a cell with no objects loaded; it leaves the last teaching scene loaded.
+    """
+
+    def __init__(self, sim: SimCell) -> None:
+        self.size = side_image_size(object_models(sim.cfg))
+        intrinsics = sim.wrist_colour_intrinsics(*self.size)
+        empty, world_T_camera = self._overview(sim)
+        appearance = Appearance(sim.cfg.name, intrinsics, world_T_camera, empty)
+        if sim.cfg.name != "blocks":
+            for name in sorted({m.class_name for m in object_models(sim.cfg)}):
+                for scene in _alone(sim.cfg, name):
+                    sim.load_scene(scene)
+                    appearance = appearance.taught(name, self._overview(sim)[0])
+        super().__init__(sim.cfg, appearance)
+
+    def _overview(self, sim: SimCell) -> tuple[np.ndarray, np.ndarray]:
+        sim.arm.teleport(sim.view_joints(OVERVIEW_XY))
+        return sim.render_wrist(*self.size), sim.camera.pose()
+
+    def render(self, sim: SimCell) -> np.ndarray:
+        """The wrist camera's overview of the cell now (the arm moved there)."""
+        return self._overview(sim)[0]
+
+
+VIEWS = ("side", "wrist")
+TEACH_SEED = 950_000  # scenes of one part to teach a class's colour from: seeds no other use draws
+TEACH_VIEWS = 4  # scenes per class, the part dropped anyhow, as a user would show it lying each way
+TEACH_TRIES = 1000
+
+
+def _alone(cfg: ObjectSetConfig, class_name: str) -> list[Scene]:
+    """The first ``TEACH_VIEWS`` scenes of one part of ``class_name`` alone, tumbled, from ``TEACH_SEED`` on."""
+    scenes = []
+    for seed in range(TEACH_SEED, TEACH_SEED + TEACH_TRIES):
+        scene = make_scene(cfg, seed, "alone", orientation="tumble")
+        if scene.objects[0].model.class_name == class_name:
+            scenes.append(scene)
+            if len(scenes) == TEACH_VIEWS:
+                return scenes
+    raise ValueError(f"fewer than {TEACH_VIEWS} scenes of {class_name!r} alone in {TEACH_TRIES} seeds from {TEACH_SEED}")
 
 
 class SimWorkcell:
-    def __init__(self, sim: SimCell, scene: Scene, *, frame: Frame | None = None) -> None:
+    """``view``: ``"side"``, the side camera (the simulated cell's own), or ``"wrist"``, the wrist
+    camera's taught overview, as a real cell perceives (:class:`WristOverview`)."""
+
+    def __init__(self, sim: SimCell, scene: Scene, *, frame: Frame | None = None, view: str = "side") -> None:
         self.sim = sim
         self.cfg = sim.cfg
-        self.view = SideView(sim)
+        if view not in VIEWS:
+            raise ValueError(f"view must be one of {VIEWS}, not {view!r}")
+        self.view: SideView | WristOverview = SideView(sim) if view == "side" else WristOverview(sim)
         sim.load_scene(scene)
         self.checker = CollisionChecker(sim.model, sim.data)
         self.frame = frame or (lambda: None)
@@ -112,8 +161,12 @@ class SimWorkcell:
         return self.sim.surface_bounds
 
     def look(self) -> list[Detection]:
-        self._move_to(self.sim.home)  # out of the side camera's view, as in its reference image
-        return self.view.perceive(self.sim)
+        if isinstance(self.view, WristOverview):
+            if (reason := self.move_camera_above(OVERVIEW_XY)) is not None:
+                raise UserError(f"cannot reach the overview to look: {reason}")
+        else:
+            self._move_to(self.sim.home)  # out of the side camera's view, as in its reference image
+        return self.view.detect(self.view.render(self.sim), self.sim.surface_z)
 
     def move_camera_above(self, xy: tuple[float, float]) -> str | None:
         try:

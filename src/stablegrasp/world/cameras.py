@@ -1,4 +1,5 @@
-"""The cell's two cameras: the wrist depth camera (``interfaces.DepthCamera``) and the fixed side RGB camera.
+"""The cell's cameras: the wrist depth camera (``interfaces.DepthCamera``), and rendered RGB images of the
+fixed side camera and of the wrist camera's colour stream.
 
 Poses are world_T_camera in OpenCV axes (x right, y down, z along the optical axis). A MuJoCo camera
 looks along its own -z with +y up, i.e. half a turn about x from the OpenCV frame.
@@ -23,7 +24,7 @@ import numpy as np
 
 from stablegrasp.config import CameraConfig
 from stablegrasp.geometry.heightmap import Intrinsics, pixels_seeing
-from stablegrasp.world.cell import SIDE_CAMERA_SIZE, side_intrinsics
+from stablegrasp.world.cell import SIDE_CAMERA_SIZE
 from stablegrasp.world.cell_index import CellIndex
 
 _MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
@@ -88,18 +89,25 @@ class WristDepthCamera:
         return pixels_seeing(corners_world, self._intrinsics, self.pose(), margin_px)
 
 
-class SideCamera:
-    """The fixed oblique RGB camera; one renderer per image size, created on first use."""
+class ColourCamera:
+    """A rendered RGB camera of the cell (the fixed side camera, or the wrist camera's colour
+    stream); one renderer per image size, created on first use.
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, index: CellIndex) -> None:
-        self.model, self.data, self.index = model, data, index
+    ``headlight=False`` renders without the diffuse light of MuJoCo's headlight, which shines from the
+    camera itself: from the wrist's view straight down it adds to the overhead light on every top face,
+    where a real wrist camera carries no light. ``exposure`` scales every light for this camera's
+    images, as a real camera's exposure time would: straight below the overhead light a flat top face
+    reflects it into the camera, and at 1.0 a red cap's top clips to 255 in red.
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, camera_id: int, *, headlight: bool = True,
+                 exposure: float = 1.0) -> None:
+        self.model, self.data, self.camera_id = model, data, camera_id
+        self.headlight, self.exposure = headlight, exposure
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
 
     def pose(self) -> np.ndarray:
-        return camera_pose(self.data, self.index.side_camera)
-
-    def intrinsics(self, width: int = SIDE_CAMERA_SIZE[0], height: int = SIDE_CAMERA_SIZE[1]) -> Intrinsics:
-        return side_intrinsics(width, height)
+        return camera_pose(self.data, self.camera_id)
 
     def render(self, width: int = SIDE_CAMERA_SIZE[0], height: int = SIDE_CAMERA_SIZE[1]) -> np.ndarray:
         """RGB image (H, W, 3) uint8; shadows and reflections off (they cost 5x the render time)."""
@@ -110,8 +118,19 @@ class SideCamera:
             renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
             renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
             self._renderers[key] = renderer
-        renderer.update_scene(self.data, camera=self.index.side_camera)
-        image: np.ndarray = renderer.render().copy()
+        m, head = self.model, self.model.vis.headlight
+        lights = (m.light_diffuse, m.light_specular, m.light_ambient, head.diffuse, head.ambient, head.specular)
+        saved = [light.copy() for light in lights]
+        for light in lights:
+            light *= self.exposure
+        if not self.headlight:
+            head.diffuse[:] = 0.0
+        try:
+            renderer.update_scene(self.data, camera=self.camera_id)
+            image: np.ndarray = renderer.render().copy()
+        finally:
+            for light, value in zip(lights, saved):
+                light[:] = value
         return image
 
     def close(self) -> None:

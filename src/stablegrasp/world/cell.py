@@ -79,6 +79,7 @@ SIDE_CAMERA_POS = (0.42, 0.0, 1.00)
 SIDE_CAMERA_TARGET = (0.0, 0.0, 0.0)
 SIDE_CAMERA_FOVY_DEG = 30.0  # the square within 0.25 m of the work-surface centre fills the 640x480 image
 SIDE_CAMERA_SIZE = (640, 480)
+WRIST_EXPOSURE = 0.6  # the wrist camera's colour images: no part's top face clips below the overhead light
 
 FINGER_KP = 5000.0
 FINGER_KV = 50.0

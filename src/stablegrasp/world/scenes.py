@@ -68,11 +68,14 @@ def _models(name: str, mesh_dir: Path) -> tuple[ObjectModel, ...]:
     raise UserError(f"unknown object set {name!r}; choose one of {', '.join(OBJECT_SETS)}")
 
 
-def make_scene(cfg: ObjectSetConfig, seed: int, phase: str = "clutter", mesh_dir: Path | None = None) -> Scene:
+def make_scene(cfg: ObjectSetConfig, seed: int, phase: str = "clutter", mesh_dir: Path | None = None,
+               orientation: str | None = None) -> Scene:
     """A scene of ``cfg``'s set: the same ``seed`` always gives the same scene.
 
     The target is drawn by the seed's generator; in phase ``clutter`` between ``cfg.scene.min_objects``
-    and ``max_objects`` objects (target included) are laid out as ``cfg.scene.layout`` says.
+    and ``max_objects`` objects (target included) are laid out as ``cfg.scene.layout`` says. They lie
+    as ``orientation`` says (``built``, ``stable`` or ``tumble``), by default as the set's parts do
+    (``ORIENTATION``).
     """
     if phase not in PHASES:
         raise UserError(f"unknown scene phase {phase!r}; choose one of {', '.join(PHASES)}")
@@ -89,7 +92,7 @@ def make_scene(cfg: ObjectSetConfig, seed: int, phase: str = "clutter", mesh_dir
     placed: list[_Footprint] = []
     placements: list[Placement] = []
     for i, model in enumerate(models):
-        rotation = _orientation(model, ORIENTATION[cfg.name], rng)
+        rotation = _orientation(model, orientation or ORIENTATION[cfg.name], rng)
         shape = _Footprint.of(model, rotation)
         if i == 0:
             r, a = TARGET_RADIUS_M * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)

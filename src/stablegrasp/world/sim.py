@@ -24,7 +24,7 @@ from stablegrasp.interfaces import ObjectState
 from stablegrasp.primitive import Primitive
 from stablegrasp.world import cell, cell_index, primitives
 from stablegrasp.world.arm import SimArm
-from stablegrasp.world.cameras import COLLISION_GROUP, SideCamera, WristDepthCamera
+from stablegrasp.world.cameras import COLLISION_GROUP, ColourCamera, WristDepthCamera
 from stablegrasp.world.objects.model import Placement, Scene
 
 LIFTED_FRACTION = 0.5  # an object counts as lifted when it rose by this fraction of the lift height
@@ -60,7 +60,8 @@ class SimCell:
         self.robot_visuals = render_side
         self._intrinsics = cell.wrist_intrinsics(cfg)
         self._scene: Scene | None = None
-        self._side: SideCamera | None = None
+        self._side: ColourCamera | None = None
+        self._wrist_colour: ColourCamera | None = None
         self._build((), *cell_index.compile_cell(cfg, (), robot_visuals=render_side))
 
     # ---- scene
@@ -99,15 +100,18 @@ class SimCell:
 
     def _build(self, placements: Sequence[Placement], model: mujoco.MjModel, index: cell_index.CellIndex) -> None:
         """The cell of this compiled model with the arm at home."""
-        if self._side is not None:
-            self._side.close()
+        for camera in (self._side, self._wrist_colour):
+            if camera is not None:
+                camera.close()
         self.model, self.index = model, index
         self.data = mujoco.MjData(self.model)
         cell_index.reset_robot(self.model, self.data, self.index)
         self.arm = SimArm(self.model, self.data, self.index)
         self.home = self.arm.joints()
         self.camera = WristDepthCamera(self.model, self.data, self.index, self.cfg.camera, self._intrinsics)
-        self._side = SideCamera(self.model, self.data, self.index)
+        self._side = ColourCamera(self.model, self.data, self.index.side_camera)
+        self._wrist_colour = ColourCamera(self.model, self.data, self.index.wrist_camera, headlight=False,
+                                          exposure=cell.WRIST_EXPOSURE)
         self._classes = {p.id: p.model.class_name for p in placements}
         self._removed: set[int] = set()
         self._camera_T_tcp = self._camera_to_tcp()
@@ -210,7 +214,18 @@ class SimCell:
     def side_camera(self) -> tuple[Intrinsics, np.ndarray]:
         """(intrinsics at the default 640x480, world_T_camera in OpenCV axes)."""
         assert self._side is not None  # made by _build, which __init__ calls
-        return self._side.intrinsics(), self._side.pose()
+        return cell.side_intrinsics(*cell.SIDE_CAMERA_SIZE), self._side.pose()
+
+    def render_wrist(self, width: int, height: int) -> np.ndarray:
+        """The wrist camera's colour image (H, W, 3) uint8 from where the arm is, with the depth
+        image's fields of view (:meth:`wrist_colour_intrinsics`), as a RealSense's colour stream
+        aligned to its depth would give it at that size."""
+        assert self._wrist_colour is not None  # made by _build, which __init__ calls
+        return self._wrist_colour.render(width, height)
+
+    def wrist_colour_intrinsics(self, width: int, height: int) -> Intrinsics:
+        c = self.cfg.camera
+        return Intrinsics.from_fov(width, height, c.hfov_deg, c.vfov_deg)
 
     # ---- primitives
     def grasp(self, x: float, y: float, z: float, yaw: float) -> GraspOutcome:

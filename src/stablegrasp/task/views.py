@@ -1,0 +1,56 @@
+"""Perception as a cell's camera gives it: one camera, one object set, the empty cell's image.
+
+:class:`View` holds what :func:`~stablegrasp.perception.detect.perceive` needs besides the image: the
+camera's calibration, the empty cell's reference image, the set's models, its palette (VPG's blocks
+wear palette colours, not class colours), how its parts rest, and how classes are named (the set's
+classifier, or colours taught on the cell). The simulator's side camera
+(:class:`~stablegrasp.task.sim_workcell.SideView`) and the wrist camera's overview of a taught cell
+(:class:`TaughtView`, real or simulated) are two of them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from stablegrasp.config import ObjectSetConfig
+from stablegrasp.geometry.heightmap import Intrinsics
+from stablegrasp.perception.classifier import Classifier
+from stablegrasp.perception.detect import Detection, perceive
+from stablegrasp.perception.teaching import Appearance
+from stablegrasp.world.objects.blocks import VPG_COLOURS
+from stablegrasp.world.scenes import ORIENTATION, object_models
+
+
+class View:
+    """One camera's perception for ``cfg``'s set; a subclass sets the camera and the reference image."""
+
+    intrinsics: Intrinsics
+    world_T_camera: np.ndarray  # 4x4, OpenCV axes
+    background: np.ndarray  # (H, W, 3) uint8: the empty cell from this camera
+
+    def __init__(self, cfg: ObjectSetConfig) -> None:
+        self.models = object_models(cfg)
+        self.colours = VPG_COLOURS if cfg.name == "blocks" else None  # blocks wear palette colours
+        self.resting = "built" if ORIENTATION[cfg.name] == "built" else "stable"  # others land on any face
+        self.classifier: Classifier | None = None
+        self.class_colours: dict[str, np.ndarray] | None = None
+
+    def detect(self, rgb: np.ndarray, surface_z: float) -> list[Detection]:
+        """The objects in ``rgb`` (H, W, 3) uint8, an image of this camera; ``surface_z``: the work
+        surface's world height, metres."""
+        return perceive(rgb, self.intrinsics, self.world_T_camera, self.models, surface_z, self.background,
+                        self.colours, resting=self.resting, classifier=self.classifier,
+                        class_colours=self.class_colours)
+
+
+class TaughtView(View):
+    """The wrist camera's overview of a cell taught as :mod:`stablegrasp.perception.teaching` says:
+    its pose, calibration and empty image, and the classes' colours. Colour and silhouette name the
+    classes (the shipped classifiers learnt the side camera's view, not this one)."""
+
+    def __init__(self, cfg: ObjectSetConfig, appearance: Appearance) -> None:
+        super().__init__(cfg)
+        self.appearance = appearance
+        self.intrinsics, self.world_T_camera = appearance.intrinsics, appearance.world_T_camera
+        self.background = appearance.background
+        self.class_colours = appearance.colours
