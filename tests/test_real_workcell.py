@@ -216,9 +216,12 @@ def test_a_dry_run_takes_one_decision_and_sends_no_motion(cell_files):
     assert sorted(p.name for p in out.glob("decision_*.png")) == ["decision_00.png"]
 
 
-def test_a_class_target_on_a_replay_is_refused_in_one_line(capsys):
-    assert main(["real", "run", "--replay", "no_such_recording", "--target", "spring"]) == 2
-    assert "--target-xy X Y (a class target needs the cell's taught overview)" in _one_error_line(capsys)
+def test_appearance_without_a_replay_s_class_target_is_refused_in_one_line(cell_files, capsys):
+    args, opened, _, _ = cell_files
+    assert main(args("--target", "cap", "--appearance", "somewhere")) == 2
+    assert "--appearance names the taught cell for a replay's class target" in _one_error_line(capsys)
+    assert main(["real", "run", "--replay", "no_such_recording", "--appearance", "somewhere"]) == 2
+    assert "give --replay DIR and --target CLASS" in _one_error_line(capsys) and opened == []
 
 
 def test_a_view_outside_the_workspace_is_refused_before_any_device_opens(cell_files, capsys):

@@ -184,6 +184,27 @@ def test_a_missing_recording_folder_is_refused_in_one_line(tmp_path, capsys):
     assert "--config cell.yaml (or decide on a recording: --replay DIR)" in _one_error_line(capsys)
 
 
+def test_a_recorded_overview_replays_with_a_class_target_found_by_perception(tmp_path, capsys):
+    """`record --overview` writes the taught cell beside the frames; the replay finds the class in each
+    frame, as the real cell's run would, and a frame from another pose is refused by name."""
+    assert main(["record", "--objects", "suspension", "--seeds", "0-1", "--overview", "--out", str(tmp_path / "rec")]) == 0
+    assert _replay(tmp_path / "rec", tmp_path / "out", "--target", "spring") == 0
+    report = json.loads((tmp_path / "out" / "replay.json").read_text())
+    assert report["target_class"] == "spring" and len(report["frames"]) == 2
+    seed0 = report["frames"][0]  # scene 0's target is a spring, near the centre
+    assert seed0["centred_on"] == "spring" and seed0["decision"] is not None
+    np.testing.assert_allclose(seed0["centre_xy"], seed0["recorded_target_xy"], atol=0.005)
+    capsys.readouterr()
+    assert _replay(tmp_path / "rec", tmp_path / "out2", "--target", "gear") == 2
+    assert "not a class of the object set suspension" in _one_error_line(capsys)
+    index = tmp_path / "rec" / INDEX
+    doc = json.loads(index.read_text())
+    doc["frames"][1]["world_T_camera"][0][3] += 0.01  # the camera 10 mm off the taught overview
+    index.write_text(json.dumps(doc))
+    assert _replay(tmp_path / "rec", tmp_path / "out3", "--target", "spring") == 2
+    assert "frame_0001_depth.npy: the camera is 10.0 mm" in _one_error_line(capsys)
+
+
 # -- the RealSense's path ------------------------------------------------------------------------------
 
 

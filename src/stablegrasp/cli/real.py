@@ -1,4 +1,4 @@
-"""`stablegrasp real {check,calibrate,record,run}`: the pipeline on a real UR + Robotiq 2F-85 + RealSense cell.
+"""`stablegrasp real {check,calibrate,teach,record,run}`: the pipeline on a real UR + Robotiq 2F-85 + RealSense cell.
 
     stablegrasp real check     --config cell.yaml [--camera-only] [--out DIR]
     stablegrasp real calibrate --config cell.yaml [--recorded VIEWS_YAML] [--method M] [--out DIR]
@@ -6,16 +6,18 @@
     stablegrasp real record    --config cell.yaml --out DIR [--frames N] [--target-xy X Y]
     stablegrasp real run       --config cell.yaml [--dry-run] [--target CLASS | --target-xy X Y]
                                [--policy pretrained|RUN_DIR|FILE] [--method ours|vpg] [--out DIR]
-    stablegrasp real run       --replay DIR [--target-xy X Y] [--policy ...] [--method ...] [--out DIR]
+    stablegrasp real run       --replay DIR [--target CLASS [--appearance DIR] | --target-xy X Y]
+                               [--policy ...] [--method ...] [--out DIR]
 
 A device that cannot be reached, a safety stop or a refused motion ends the command with one line on
 stderr and exit code 2. ``run`` is the task planner on the cell
 (:class:`~stablegrasp.task.real_workcell.RealWorkcell`), on the target's place (``--target-xy``) or
 on a class (``--target CLASS``) that perception finds in the wrist camera's overview once ``teach``
 has recorded the empty cell and each class's colour (:mod:`stablegrasp.perception.teaching`).
-``run --replay`` reads a recording
-(:mod:`stablegrasp.recording`) instead of the cell and opens no device, so it takes no ``--config``:
-the recording carries the object set, the camera and the work surface. See docs/real-cell.md.
+``run --replay`` reads a recording (:mod:`stablegrasp.recording`) instead of the cell and opens no
+device, so it takes no ``--config``: the recording carries the object set, the camera and the work
+surface; with ``--target CLASS`` each frame, an overview's, is perceived against the taught cell
+first. See docs/real-cell.md.
 """
 
 from __future__ import annotations
@@ -62,6 +64,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     target.add_argument("--target", metavar="CLASS", help="target class, found by perception")
     target.add_argument("--target-xy", nargs=2, type=float, metavar=("X", "Y"),
                         help="target centre, world metres (with --replay: instead of each frame's own)")
+    demo.add_argument("--appearance", type=Path, metavar="DIR",
+                      help="with --replay and --target CLASS: the taught cell (default DIR/appearance of the recording)")
     demo.add_argument("--policy", default="pretrained", help="pretrained, a run directory or a weights file")
     demo.add_argument("--method", default="ours", choices=("ours", "vpg"))
     demo.set_defaults(func=_run)
@@ -76,7 +80,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     """`real run`: on the cell's devices, or on a recording with ``--replay``."""
-    if args.replay is not None and args.target is not None:
-        raise UserError(f"--target {args.target}: a replay decides on each recorded frame's heightmap; give the "
-                        "target's place, --target-xy X Y (a class target needs the cell's taught overview)")
+    if args.appearance is not None and (args.replay is None or args.target is None):
+        raise UserError("--appearance names the taught cell for a replay's class target: give --replay DIR and --target CLASS "
+                        "(on the cell, real run reads the cell's appearance_dir)")
     return (run_replay if args.replay is not None else run_demo)(args)

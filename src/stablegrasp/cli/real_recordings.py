@@ -25,6 +25,7 @@ if TYPE_CHECKING:  # imported where used: `stablegrasp real check` should not wa
     from stablegrasp.config import ObjectSetConfig
     from stablegrasp.geometry.heightmap import HeightmapGrid, Intrinsics
     from stablegrasp.recording import Frame, Recording
+    from stablegrasp.task.views import TaughtView
 
 MAX_FRAMES = 10_000
 
@@ -121,9 +122,26 @@ def frame_heightmap(recording: Recording, frame: Frame, objects: ObjectSetConfig
     return hm, grid, centred_on
 
 
+def class_target(recording: Recording, frame: Frame, view: TaughtView, target: str) -> tuple[float, float] | None:
+    """Where the taught overview ``view`` puts ``target`` in a recorded overview frame: the part of that
+    class nearest the work surface's centre, as the task planner picks it; None when none is seen. A
+    UserError naming the frame for one without colour or pose, or from another pose than the taught one."""
+    where = str(recording.folder / frame.depth)
+    rgb = recording.rgb(frame)
+    if rgb is None or frame.world_T_camera is None:
+        raise UserError(f"{where}: a class target needs each frame's colour image and camera pose")
+    try:
+        view.appearance.check_view(recording.header.intrinsics, frame.world_T_camera)
+    except UserError as exc:
+        raise UserError(f"{where}: {exc}") from None
+    seen = [d for d in view.detect(rgb, recording.header.surface_z_m) if d.class_name == target]
+    return min((d.center_xy for d in seen), key=lambda xy: float(np.hypot(*xy)), default=None)
+
+
 def run_replay(args: argparse.Namespace) -> int:
     """`real run --replay DIR`: each frame of a recording through the heightmap, the entropy and the
-    policy, as the cell's run would; writes the decision images and replay.json. No device."""
+    policy, as the cell's run would; with ``--target CLASS``, through perception first, the heightmap
+    centred on the class's part nearest the centre. Writes the decision images and replay.json. No device."""
     from dataclasses import asdict
 
     from stablegrasp.cli.decision import decide, describe, recorded, save_decision_image
@@ -131,6 +149,7 @@ def run_replay(args: argparse.Namespace) -> int:
     from stablegrasp.policy.agent import Agent, resolve_policy
     from stablegrasp.recording import read_recording
     from stablegrasp.storage import check_output
+    from stablegrasp.task.real_workcell import class_target_view
 
     for given, flag in ((args.config is not None, "--config"), (args.dry_run, "--dry-run")):
         if given:
@@ -142,12 +161,26 @@ def run_replay(args: argparse.Namespace) -> int:
     objects = load_config(h.object_set, h.overrides)
     check_output(args.out, "--out", folder=True)
     weights = resolve_policy(args.policy, objects.name, args.method)
+    centres: list[tuple[float, float] | None] = [args.target_xy] * len(recording.frames)
+    if args.target is not None:
+        view = class_target_view(args.target, objects, args.appearance or args.replay / "appearance")
+        centres = [class_target(recording, f, view, args.target) for f in recording.frames]
     # Every frame's heightmap first: a bad frame stops the replay before the policy loads.
-    heightmaps = [frame_heightmap(recording, f, objects, args.target_xy) for f in recording.frames]
+    heightmaps = [None if args.target is not None and c is None else frame_heightmap(recording, f, objects, c)
+                  for f, c in zip(recording.frames, centres)]
     agent = Agent.load(weights, objects)
     args.out.mkdir(parents=True, exist_ok=True)
     rows, compared = [], []  # compared: per frame with a recorded decision, whether the replay agrees
-    for i, (frame, (hm, grid, centred_on)) in enumerate(zip(recording.frames, heightmaps)):
+    for i, (frame, made) in enumerate(zip(recording.frames, heightmaps)):
+        if made is None:
+            print(f"frame {i}: no {args.target} seen")
+            rows.append({"frame": i, "depth": frame.depth, "scene_seed": frame.scene_seed, "centre_xy": None,
+                         "centred_on": f"no {args.target} seen", "recorded_target_xy": frame.target_xy,
+                         "decision": None, "image": None, "recorded_decision": None, "agrees": None})
+            continue
+        hm, grid, centred_on = made
+        if args.target is not None:
+            centred_on = args.target
         action, pose = decide(agent, hm, grid, h.surface_z_m, h.surface_bounds)
         decision = recorded(action, pose)
         image = f"decision_{i:04d}.png"
@@ -161,10 +194,11 @@ def run_replay(args: argparse.Namespace) -> int:
             note = f" ({'as' if agrees else 'NOT as'} recorded)"
         print(f"frame {i}: {describe(decision, agent.rule.threshold)}{note}")
         rows.append({"frame": i, "depth": frame.depth, "scene_seed": frame.scene_seed, "centre_xy": grid.center,
-                     "centred_on": centred_on, "decision": asdict(decision), "image": image,
-                     "recorded_decision": None if then is None else asdict(then), "agrees": agrees})
+                     "centred_on": centred_on, "recorded_target_xy": frame.target_xy, "decision": asdict(decision),
+                     "image": image, "recorded_decision": None if then is None else asdict(then), "agrees": agrees})
     report = {"recording": str(args.replay), "object_set": objects.name, "source": h.source, "policy": str(weights),
-              "method": agent.method.name, "entropy_threshold": agent.rule.threshold, "frames": rows,
+              "method": agent.method.name, "entropy_threshold": agent.rule.threshold, "target_class": args.target,
+              "frames": rows,
               "agreed_with_recorded": sum(compared), "recorded_decisions": len(compared)}
     write_json(args.out / "replay.json", report)
     agreed = f", {sum(compared)} of {len(compared)} as recorded" if compared else ""

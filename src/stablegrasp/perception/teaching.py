@@ -90,7 +90,8 @@ class Appearance:
         if offset > VIEW_TOLERANCE_M or angle > VIEW_TOLERANCE_DEG:
             raise UserError(f"the camera is {offset * 1000:.1f} mm and {angle:.2f} deg from the overview the empty "
                             f"cell was taught from (at most {VIEW_TOLERANCE_M * 1000:.0f} mm and {VIEW_TOLERANCE_DEG} deg): "
-                            "teach it again (stablegrasp real teach --empty) after a new hand-eye calibration")
+                            "a dry run does not move the arm, so put it at the overview first; after a new hand-eye "
+                            "calibration, teach the empty cell again (stablegrasp real teach --empty)")
 
 
 def class_colour(rgb: np.ndarray, background: np.ndarray, class_name: str = "the part") -> tuple[np.ndarray, int]:

@@ -30,6 +30,7 @@ from stablegrasp.primitive import Primitive
 from stablegrasp.task.planner import GraspResult
 from stablegrasp.task.views import TaughtView, View
 from stablegrasp.world.cell import side_intrinsics
+from stablegrasp.world.cameras import WristDepthCamera
 from stablegrasp.world.objects.model import Scene
 from stablegrasp.world.primitives import PrimitiveResult
 from stablegrasp.world.scenes import make_scene, object_models
@@ -112,6 +113,14 @@ class WristOverview(TaughtView):
     def _overview(self, sim: SimCell) -> tuple[np.ndarray, np.ndarray]:
         sim.arm.teleport(sim.view_joints(OVERVIEW_XY))
         return sim.render_wrist(*self.size), sim.camera.pose()
+
+    def capture_rgbd(self, sim: SimCell) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(depth (H, W) metres, RGB (H, W, 3), world_T_camera) of the overview now, depth in the colour
+        image's pixels, as a RealSense aligned to colour gives them (every pixel ray-cast: about half
+        a second at 640x480)."""
+        rgb, pose = self._overview(sim)
+        depth = WristDepthCamera(sim.model, sim.data, sim.index, sim.cfg.camera, self.intrinsics).capture()
+        return depth, rgb, pose
 
     def render(self, sim: SimCell) -> np.ndarray:
         """The wrist camera's overview of the cell now (the arm moved there)."""
