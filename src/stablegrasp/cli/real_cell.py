@@ -239,7 +239,14 @@ def run_teach(args: argparse.Namespace) -> int:
     from stablegrasp.hardware.realsense import RealSenseCamera
     from stablegrasp.hardware.ur_arm import URArm
     from stablegrasp.hardware.wrist_view import view_joints
-    from stablegrasp.perception.teaching import INDEX, OVERVIEW_XY, Appearance, read_appearance, write_appearance
+    from stablegrasp.perception.teaching import (
+        INDEX,
+        OVERVIEW_XY,
+        PALETTE_SETS,
+        Appearance,
+        read_appearance,
+        write_appearance,
+    )
     from stablegrasp.task.real_workcell import check_view
     from stablegrasp.world.scenes import object_models
 
@@ -247,13 +254,13 @@ def run_teach(args: argparse.Namespace) -> int:
     objects = load_config(cfg.objects)
     folder = cfg.path(cfg.appearance_dir)
     check_output(folder, "appearance_dir", folder=True)
+    classes = sorted({m.class_name for m in object_models(objects)})
     taught = old = None
     if args.class_name is None and (folder / INDEX).is_file():
         old = read_appearance(folder, objects.name)  # its colours are kept: a damaged one stops here
     if args.class_name is not None:
-        classes = sorted({m.class_name for m in object_models(objects)})
-        if objects.name == "blocks":
-            raise UserError("--class: VPG's blocks wear palette colours, not class colours: teach the empty cell only")
+        if objects.name in PALETTE_SETS:
+            raise UserError(f"--class: {objects.name} wear palette colours, not class colours: teach the empty cell only")
         if args.class_name not in classes:
             raise UserError(f"--class {args.class_name}: not a class of the object set {objects.name} ({', '.join(classes)})")
         taught = read_appearance(folder, objects.name)
@@ -283,8 +290,7 @@ def run_teach(args: argparse.Namespace) -> int:
         print(f"{args.class_name}: chromaticity {np.round(taught.colours[args.class_name], 3).tolist()} "
               f"over {taught.pixels[args.class_name]} pixels")
     write_appearance(folder, taught)
-    classes = sorted({m.class_name for m in object_models(objects)})
-    missing = [] if objects.name == "blocks" else taught.missing(classes)
+    missing = taught.missing(classes)
     print(f"-> {folder}: " + (f"still to teach: {', '.join(missing)}" if missing else "every class taught"))
     return 0
 

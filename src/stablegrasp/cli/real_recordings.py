@@ -126,6 +126,8 @@ def class_target(recording: Recording, frame: Frame, view: TaughtView, target: s
     """Where the taught overview ``view`` puts ``target`` in a recorded overview frame: the part of that
     class nearest the work surface's centre, as the task planner picks it; None when none is seen. A
     UserError naming the frame for one without colour or pose, or from another pose than the taught one."""
+    from stablegrasp.task.planner import nearest_first
+
     where = str(recording.folder / frame.depth)
     rgb = recording.rgb(frame)
     if rgb is None or frame.world_T_camera is None:
@@ -134,8 +136,8 @@ def class_target(recording: Recording, frame: Frame, view: TaughtView, target: s
         view.appearance.check_view(recording.header.intrinsics, frame.world_T_camera)
     except UserError as exc:
         raise UserError(f"{where}: {exc}") from None
-    seen = [d for d in view.detect(rgb, recording.header.surface_z_m) if d.class_name == target]
-    return min((d.center_xy for d in seen), key=lambda xy: float(np.hypot(*xy)), default=None)
+    seen = nearest_first([d for d in view.detect(rgb, recording.header.surface_z_m) if d.class_name == target])
+    return seen[0].center_xy if seen else None
 
 
 def run_replay(args: argparse.Namespace) -> int:

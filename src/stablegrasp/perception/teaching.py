@@ -46,6 +46,7 @@ MIN_PIXELS = 50  # a class's region smaller than this is noise, not a part under
 SURFACE_SHARE = 0.05  # of a part's pixels, those least like the empty cell there: its surface's own colour
 # The overview of a look must be the taught one: the arm returns to the same joints to a tenth of a
 # millimetre, so more than this is another pose, whose image does not line up with the empty cell's.
+PALETTE_SETS = ("blocks",)  # VPG's blocks wear palette colours drawn per scene: no class colour to teach
 VIEW_TOLERANCE_M = 0.002
 VIEW_TOLERANCE_DEG = 0.5
 
@@ -74,8 +75,8 @@ class Appearance:
         return replace(self, colours={**self.colours, class_name: colour}, pixels={**self.pixels, class_name: count})
 
     def missing(self, classes: list[str]) -> list[str]:
-        """The classes of ``classes`` not taught yet."""
-        return [c for c in classes if c not in self.colours]
+        """The classes of ``classes`` not taught yet (none for a set that wears a palette)."""
+        return [] if self.object_set in PALETTE_SETS else [c for c in classes if c not in self.colours]
 
     def check_view(self, intrinsics: Intrinsics, world_T_camera: np.ndarray) -> None:
         """A UserError when an image from ``intrinsics`` and ``world_T_camera`` would not line up with

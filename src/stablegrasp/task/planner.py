@@ -122,6 +122,11 @@ class TargetReport:
     steps: list[StepRecord] = field(default_factory=list)
 
 
+def nearest_first(detections: Sequence[Detection]) -> list[Detection]:
+    """Detections by their distance from the work surface's centre (the world origin), nearest first."""
+    return sorted(detections, key=lambda d: float(np.hypot(*d.center_xy)))
+
+
 # Called with (step, heightmap, grid, action, pose) after each decision, before it is executed.
 DecisionHook = Callable[[int, np.ndarray, HeightmapGrid, Action, tuple[float, float, float, float]], None]
 
@@ -149,15 +154,10 @@ class TaskPlanner:
     def order(self, detections: Sequence[Detection], target: str | None) -> list[Detection]:
         """Targets in the order to pursue: the class or id named, else the default order."""
         if target is not None:
-            chosen = [d for d in detections if d.class_name == target or str(d.id) == target]
-            return sorted(chosen, key=self._distance_to_centre)
+            return nearest_first([d for d in detections if d.class_name == target or str(d.id) == target])
         if self.cfg.surface == "bin":
             return sorted(detections, key=self._height_at, reverse=True)
-        return sorted(detections, key=self._distance_to_centre)
-
-    @staticmethod
-    def _distance_to_centre(d: Detection) -> float:
-        return float(np.hypot(*d.center_xy))
+        return nearest_first(detections)
 
     def _height_at(self, d: Detection) -> float:
         if self.cell.move_camera_above(d.center_xy) is not None:

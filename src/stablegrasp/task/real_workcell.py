@@ -72,7 +72,7 @@ def class_target_view(target: str, objects: ObjectSetConfig, appearance_dir: Pat
     if target not in classes:
         raise UserError(f"--target {target}: not a class of the object set {objects.name} ({', '.join(classes)})")
     appearance = read_appearance(appearance_dir, objects.name)
-    missing = [] if objects.name == "blocks" else appearance.missing(classes)  # blocks wear a palette
+    missing = appearance.missing(classes)
     if missing:
         raise UserError(f"--target {target}: the cell has not been taught {', '.join(missing)}: teach each class "
                         "with one part under the camera (stablegrasp real teach --class NAME)")

@@ -23,7 +23,7 @@ from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import SurfaceBounds
 from stablegrasp.perception.classifier import shipped as shipped_classifier
 from stablegrasp.perception.detect import Detection, side_image_size
-from stablegrasp.perception.teaching import OVERVIEW_XY, Appearance
+from stablegrasp.perception.teaching import OVERVIEW_XY, PALETTE_SETS, Appearance
 from stablegrasp.planning.motion import plan_joint_path
 from stablegrasp.planning.validity import CollisionChecker
 from stablegrasp.primitive import Primitive
@@ -103,7 +103,7 @@ class WristOverview(TaughtView):
         intrinsics = sim.wrist_colour_intrinsics(*self.size)
         empty, world_T_camera = self._overview(sim)
         appearance = Appearance(sim.cfg.name, intrinsics, world_T_camera, empty)
-        if sim.cfg.name != "blocks":
+        if sim.cfg.name not in PALETTE_SETS:
             for name in sorted({m.class_name for m in object_models(sim.cfg)}):
                 for scene in _alone(sim.cfg, name):
                     sim.load_scene(scene)
