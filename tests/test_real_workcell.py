@@ -324,3 +324,8 @@ def test_a_class_target_on_an_untaught_cell_is_refused_before_any_device_opens(t
         assert main(command) == 2
         assert "not a class of the object set suspension (cap, shaft, spring)" in _one_error_line(capsys)
     assert opened == []
+    # The same cell.yaml, now with depth aligned to the infrared stream: no colour image to perceive.
+    for command in (args("--target", "cap", camera={"align_to": "depth"}), [*teach, "--empty"]):
+        assert main(command) == 2
+        assert "needs the wrist camera's colour image: set camera.align_to: color" in _one_error_line(capsys)
+    assert opened == []

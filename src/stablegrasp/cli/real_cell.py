@@ -63,6 +63,13 @@ class NoGripper:
         self._none()
 
 
+def _needs_colour(cfg: CellConfig, what: str) -> None:
+    """A UserError, before any device opens, when the camera is set to give no colour image."""
+    if cfg.camera.align_to != "color":
+        raise UserError(f"{what} needs the wrist camera's colour image: set camera.align_to: color "
+                        f"(now {cfg.camera.align_to}) in the cell's settings")
+
+
 def _heightmap_png(path: Path, heightmap: np.ndarray, max_height_m: float) -> None:
     """The heightmap, 4 pixels a cell; unknown cells grey."""
     from stablegrasp.evaluation.media import colour_map, save_png
@@ -251,6 +258,7 @@ def run_teach(args: argparse.Namespace) -> int:
     from stablegrasp.world.scenes import object_models
 
     cfg = load_cell_config(args.config)
+    _needs_colour(cfg, "real teach")
     objects = load_config(cfg.objects)
     folder = cfg.path(cfg.appearance_dir)
     check_output(folder, "appearance_dir", folder=True)
@@ -277,7 +285,7 @@ def run_teach(args: argparse.Namespace) -> int:
         _, rgb = camera.capture_rgbd()
         intrinsics, pose = camera.intrinsics, camera.pose()
     if rgb is None:
-        raise UserError("the wrist camera gives no colour image: set camera.align_to: color in the cell's settings")
+        raise UserError("the wrist camera gave no colour image")
     if taught is None:
         kept = {} if old is None else old.colours
         taught = Appearance(objects.name, intrinsics, pose, rgb, kept, {} if old is None else old.pixels)
@@ -315,7 +323,10 @@ def run_demo(args: argparse.Namespace) -> int:
         raise UserError("give the cell's settings, --config cell.yaml (or decide on a recording: --replay DIR)")
     cfg = load_cell_config(args.config)
     objects = load_config(cfg.objects)
-    view = None if args.target is None else class_target_view(args.target, objects, cfg.path(cfg.appearance_dir))
+    view = None
+    if args.target is not None:
+        _needs_colour(cfg, f"--target {args.target}")
+        view = class_target_view(args.target, objects, cfg.path(cfg.appearance_dir))
     centre = None if view is not None else target_centre(args.target_xy, cfg)
     check_output(args.out, "--out", folder=True)
     flange_T_camera = load_hand_eye(cfg.path(cfg.hand_eye_file))

@@ -12,8 +12,9 @@ their models' colours under its lights. So a real cell is taught:
   image lines up with it pixel for pixel;
 - the **empty cell** from the overview (``stablegrasp real teach --empty``);
 - each **class's colour** (``real teach --class NAME``, one part of that class on the work surface):
-  the median chromaticity (r, g, b) / (r + g + b) of the largest region that differs from the empty
-  cell, leaving out clipped pixels (highlights).
+  a chromaticity (r, g, b) / (r + g + b) measured on the largest region that differs from the empty
+  cell (:func:`class_colour`). Taught again with the part lying another way, a class keeps the more
+  saturated of its colours.
 
 Folder (format ``stablegrasp-appearance``, version 1): ``appearance.json`` (the object set, the
 intrinsics and ``world_T_camera`` of the overview, the empty image's file, and per class its
@@ -33,7 +34,7 @@ import numpy as np
 from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import Intrinsics
 from stablegrasp.perception.appearance import chromaticity
-from stablegrasp.perception.detect import CLIPPED, foreground
+from stablegrasp.perception.detect import CLIPPED, WHITE, foreground
 from stablegrasp.storage import atomic_write, read_json, write_json
 from stablegrasp.validation import from_plain, rigid_transform
 
@@ -44,9 +45,9 @@ EMPTY_IMAGE = "empty_rgb.png"
 OVERVIEW_XY = (0.0, 0.0)  # world metres: the work surface's centre, the world frame's origin
 MIN_PIXELS = 50  # a class's region smaller than this is noise, not a part under the camera
 SURFACE_SHARE = 0.05  # of a part's pixels, those least like the empty cell there: its surface's own colour
+PALETTE_SETS = ("blocks",)  # VPG's blocks wear palette colours drawn per scene: no class colour to teach
 # The overview of a look must be the taught one: the arm returns to the same joints to a tenth of a
 # millimetre, so more than this is another pose, whose image does not line up with the empty cell's.
-PALETTE_SETS = ("blocks",)  # VPG's blocks wear palette colours drawn per scene: no class colour to teach
 VIEW_TOLERANCE_M = 0.002
 VIEW_TOLERANCE_DEG = 0.5
 
@@ -125,7 +126,7 @@ def class_colour(rgb: np.ndarray, background: np.ndarray, class_name: str = "the
 
 def _saturation(colour: np.ndarray) -> float:
     """How far a chromaticity lies from the white of the lights."""
-    return float(np.linalg.norm(np.asarray(colour) - 1.0 / 3.0))
+    return float(np.linalg.norm(np.asarray(colour) - WHITE))
 
 
 def write_appearance(folder: Path, appearance: Appearance) -> None:
