@@ -314,9 +314,9 @@ def run_demo(args: argparse.Namespace) -> int:
     from stablegrasp.hardware.dry_run import DryRunArm
     from stablegrasp.hardware.handeye import load_hand_eye
     from stablegrasp.hardware.real_cell import open_cell
+    from stablegrasp.perception.teaching import OVERVIEW_XY
     from stablegrasp.policy.agent import Agent, resolve_policy
     from stablegrasp.task.planner import TaskPlanner
-    from stablegrasp.perception.teaching import OVERVIEW_XY
     from stablegrasp.task.real_workcell import RealWorkcell, check_view, class_target_view, target_centre
 
     if args.config is None:

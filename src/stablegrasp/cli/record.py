@@ -73,13 +73,13 @@ def run(args: argparse.Namespace) -> int:
     from stablegrasp.cli.decision import decide, recorded
     from stablegrasp.config import OBJECT_SETS, load_config
     from stablegrasp.geometry.heightmap import HeightmapGrid
+    from stablegrasp.perception.teaching import write_appearance
     from stablegrasp.policy.agent import Agent, resolve_policy
     from stablegrasp.recording import Header, RecordingWriter
     from stablegrasp.storage import check_output
+    from stablegrasp.task.sim_workcell import WristOverview
     from stablegrasp.world.scene_cache import SceneCache
     from stablegrasp.world.scenes import make_scene
-    from stablegrasp.perception.teaching import write_appearance
-    from stablegrasp.task.sim_workcell import WristOverview
     from stablegrasp.world.sim import SimCell
 
     cfg = load_config(args.objects, args.set)

@@ -38,6 +38,10 @@ from stablegrasp.world.sim import SimCell
 
 FRAME_PERIOD_S = 0.25  # GIF frames along a planned motion, seconds of motion apart
 PLANNING_TIMEOUT_S = 2.0
+VIEWS = ("side", "wrist")  # how a SimWorkcell perceives: the side camera, or the wrist camera's taught overview
+TEACH_SEED = 950_000  # scenes of one part to teach a class's colour from: seeds no other use draws
+TEACH_VIEWS = 4  # scenes per class, the part dropped anyhow, as a user would show it lying each way
+TEACH_TRIES = 1000
 
 Frame = Callable[[], None]
 
@@ -91,9 +95,10 @@ class SideView(View):
 class WristOverview(TaughtView):
     """The wrist camera's overview of the simulated cell, taught as ``stablegrasp real teach`` teaches
     a real one (:mod:`stablegrasp.perception.teaching`): the empty cell from the overview, then each
-    class's colour from ``TEACH_VIEWS`` scenes of one part of it alone, dropped anyhow (the
-    first such seeds from ``TEACH_SEED``), as a user shows a part lying each way. The colour image is the size the side camera's would be for the set. Blocks
-    wear their palette, not class colours: only the empty cell is taught for them.
+    class's colour from ``TEACH_VIEWS`` scenes of one part of it alone, dropped anyhow (the first
+    such seeds from ``TEACH_SEED``), as a user shows a part lying each way. The colour image is the
+    size the side camera's would be for the set. Blocks wear their palette, not class colours: only
+    the empty cell is taught for them.
 
     Build it on a cell with no objects loaded; it leaves the last teaching scene loaded.
     """
@@ -125,12 +130,6 @@ class WristOverview(TaughtView):
     def render(self, sim: SimCell) -> np.ndarray:
         """The wrist camera's overview of the cell now (the arm moved there)."""
         return self._overview(sim)[0]
-
-
-VIEWS = ("side", "wrist")
-TEACH_SEED = 950_000  # scenes of one part to teach a class's colour from: seeds no other use draws
-TEACH_VIEWS = 4  # scenes per class, the part dropped anyhow, as a user would show it lying each way
-TEACH_TRIES = 1000
 
 
 def _alone(cfg: ObjectSetConfig, class_name: str) -> list[Scene]:
