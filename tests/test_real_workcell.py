@@ -309,6 +309,20 @@ def test_real_run_finds_a_taught_class_in_the_overview_and_grasps_it(taught_cell
     np.testing.assert_allclose(boxes, [PLACE[:2]], atol=1e-6)
 
 
+def test_teaching_the_empty_cell_keeps_the_colours_and_starts_afresh_for_another_set(taught_cell, capsys):
+    from stablegrasp.perception.teaching import read_appearance
+
+    args, _, _, out, _, teach = taught_cell
+    _teach(taught_cell, "cap")
+    folder = out.parent / "appearance"
+    assert main([*teach, "--empty"]) == 0 and "kept the colours of 1 classes" in capsys.readouterr().out
+    assert read_appearance(folder, "suspension").missing(["cap", "shaft"]) == ["shaft"]
+    args(objects="ycb")  # the same cell.yaml, now for ycb
+    assert main([*teach, "--empty"]) == 0
+    assert "taught for suspension: starting afresh for ycb" in capsys.readouterr().out
+    assert read_appearance(folder, "ycb").colours == {}
+
+
 def test_a_class_target_on_an_untaught_cell_is_refused_before_any_device_opens(taught_cell, capsys):
     args, opened, _, _, _, teach = taught_cell
     assert main(args("--target", "cap")) == 2

@@ -265,7 +265,10 @@ def run_teach(args: argparse.Namespace) -> int:
     classes = sorted({m.class_name for m in object_models(objects)})
     taught = old = None
     if args.class_name is None and (folder / INDEX).is_file():
-        old = read_appearance(folder, objects.name)  # its colours are kept: a damaged one stops here
+        old = read_appearance(folder, None)  # its colours are kept: a damaged one stops here
+        if old.object_set != objects.name:
+            print(f"{folder} was taught for {old.object_set}: starting afresh for {objects.name}")
+            old = None
     if args.class_name is not None:
         if objects.name in PALETTE_SETS:
             raise UserError(f"--class: {objects.name} wear palette colours, not class colours: teach the empty cell only")

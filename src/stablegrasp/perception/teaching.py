@@ -170,8 +170,9 @@ class _IndexDoc:
     classes: dict[str, Any]  # class -> _ClassDoc, checked one by one (from_plain keeps mappings as they are)
 
 
-def read_appearance(folder: Path, object_set: str) -> Appearance:
-    """The appearance taught into ``folder`` for ``object_set``, every value checked."""
+def read_appearance(folder: Path, object_set: str | None) -> Appearance:
+    """The appearance taught into ``folder`` for ``object_set`` (None: for whichever set it names),
+    every value checked."""
     folder = Path(folder)
     index = folder / INDEX
     if not index.is_file():
@@ -179,7 +180,7 @@ def read_appearance(folder: Path, object_set: str) -> Appearance:
     doc = from_plain(_IndexDoc, read_json(index, "a taught appearance"), str(index))
     if doc.format != FORMAT or doc.version != VERSION:
         raise UserError(f"{index}: not a {FORMAT} file of version {VERSION} (format {doc.format!r}, version {doc.version})")
-    if doc.object_set != object_set:
+    if object_set is not None and doc.object_set != object_set:
         raise UserError(f"{index}: taught for the object set {doc.object_set!r}, the cell's is {object_set!r}: "
                         "teach it again")
     intr = doc.intrinsics
