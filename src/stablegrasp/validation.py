@@ -14,6 +14,9 @@ What a field's type hint accepts:
 - a dataclass: a mapping with no unknown keys, each field checked; a field without a default must be
   given.
 
+:func:`rigid_transform` checks a 4x4 pose read from a file (a recording's, a taught cell's) beyond
+its type: a rotation, a translation, last row 0 0 0 1.
+
 A refusal is a :class:`~stablegrasp.errors.UserError` naming the key from ``where`` down:
 ``suspension.yaml: heightmap: size_m must be a finite number, not nan``.
 """

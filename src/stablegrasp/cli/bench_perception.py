@@ -49,6 +49,7 @@ def match_to_truth(truth: Sequence[ObjectState], detections: Sequence[Detection]
 def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
     from stablegrasp.cli.bench import one_thread
     from stablegrasp.config import config_to_dict, load_config
+    from stablegrasp.perception.classifier import shipped as shipped_classifier
     from stablegrasp.task.sim_workcell import SideView, WristOverview
     from stablegrasp.world.scenes import make_scene
     from stablegrasp.world.sim import SimCell
@@ -60,8 +61,8 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
     cfg = load_config(args.objects, args.set)
     cell = SimCell(cfg, render_side=True)
     if args.view == "wrist":
-        if args.classes_by == "learned" and cfg.name in ("teeth", "blocks"):
-            print("note: the wrist overview names classes by colour and silhouette (the classifiers learnt the side view)")
+        if args.classes_by == "learned" and shipped_classifier(cfg.name) is not None:
+            print("note: the wrist overview names classes by colour and silhouette (the classifier learnt the side view)")
         view: SideView | WristOverview = WristOverview(cell)  # taught on the empty cell and one part of each class
     else:
         view = SideView(cell, learned=args.classes_by == "learned")  # the empty cell, arm at home
