@@ -315,7 +315,7 @@ def test_teaching_the_empty_cell_keeps_the_colours_and_starts_afresh_for_another
     args, _, _, out, _, teach = taught_cell
     _teach(taught_cell, "cap")
     folder = out.parent / "appearance"
-    assert main([*teach, "--empty"]) == 0 and "kept the colours of 1 classes" in capsys.readouterr().out
+    assert main([*teach, "--empty"]) == 0 and "kept the colours of cap (teach" in capsys.readouterr().out
     assert read_appearance(folder, "suspension").missing(["cap", "shaft"]) == ["shaft"]
     args(objects="ycb")  # the same cell.yaml, now for ycb
     assert main([*teach, "--empty"]) == 0

@@ -292,7 +292,8 @@ def run_teach(args: argparse.Namespace) -> int:
     if taught is None:
         kept = {} if old is None else old.colours
         taught = Appearance(objects.name, intrinsics, pose, rgb, kept, {} if old is None else old.pixels)
-        note = f"; kept the colours of {len(kept)} classes (teach them again if the lights changed)" if kept else ""
+        classes_kept = ", ".join(sorted(kept))
+        note = f"; kept the colours of {classes_kept} (teach them again if the lights changed)" if kept else ""
         print(f"empty cell: {intrinsics.width}x{intrinsics.height} from the overview, camera at "
               f"{np.round(pose[:3, 3], 3).tolist()} m{note}")
     else:
