@@ -46,9 +46,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     teach = actions.add_parser("teach", help="teach perception the empty cell, then each class's colour")
     what = teach.add_mutually_exclusive_group(required=True)
-    what.add_argument("--empty", action="store_true", help="the empty cell, from the overview (first, and after "
-                                                           "the camera or the lights changed)")
-    what.add_argument("--class", dest="class_name", metavar="NAME", help="one part of this class alone on the work surface")
+    what.add_argument("--empty", action="store_true", help="the empty cell, from the overview (first, and after the "
+                                                           "camera, its mode or the hand-eye calibration changed)")
+    what.add_argument("--class", dest="class_name", metavar="NAME",
+                      help="one part of this class alone on the work surface (again with it lying other ways: the "
+                           "class keeps its most saturated colour)")
     teach.set_defaults(func=run_teach)
 
     record = actions.add_parser("record", help="record wrist camera frames (depth, colour, pose) for replay")
