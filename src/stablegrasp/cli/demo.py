@@ -138,11 +138,11 @@ def _summary(args: argparse.Namespace, cfg, agent, scene, cell, reports, checks:
 
 def _check_target(target: str | None, cfg: ObjectSetConfig) -> None:
     """``--target``: a perception id (a number) or one of the set's classes, checked before the work."""
-    from stablegrasp.world.scenes import object_models
+    from stablegrasp.world.scenes import class_names
 
     if target is None or target.isdigit():
         return
-    classes = sorted({m.class_name for m in object_models(cfg)})
+    classes = class_names(cfg)
     if target not in classes:
         raise UserError(f"--target {target}: {cfg.name} has no class {target!r} (its classes: {', '.join(classes)})")
 

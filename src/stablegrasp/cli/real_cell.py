@@ -255,14 +255,14 @@ def run_teach(args: argparse.Namespace) -> int:
         write_appearance,
     )
     from stablegrasp.task.real_workcell import check_view
-    from stablegrasp.world.scenes import object_models
+    from stablegrasp.world.scenes import class_names
 
     cfg = load_cell_config(args.config)
     _needs_colour(cfg, "real teach")
     objects = load_config(cfg.objects)
     folder = cfg.path(cfg.appearance_dir)
     check_output(folder, "appearance_dir", folder=True)
-    classes = sorted({m.class_name for m in object_models(objects)})
+    classes = class_names(objects)
     taught = old = None
     if args.class_name is None and (folder / INDEX).is_file():
         old = read_appearance(folder, None)  # its colours are kept: a damaged one stops here

@@ -133,10 +133,10 @@ def class_target(recording: Recording, frame: Frame, view: TaughtView, target: s
     if rgb is None or frame.world_T_camera is None:
         raise UserError(f"{where}: a class target needs each frame's colour image and camera pose")
     try:
-        view.appearance.check_view(recording.header.intrinsics, frame.world_T_camera)
+        detections = view.look(rgb, recording.header.intrinsics, frame.world_T_camera, recording.header.surface_z_m)
     except UserError as exc:
         raise UserError(f"{where}: {exc}") from None
-    seen = nearest_first([d for d in view.detect(rgb, recording.header.surface_z_m) if d.class_name == target])
+    seen = nearest_first([d for d in detections if d.class_name == target])
     return seen[0].center_xy if seen else None
 
 

@@ -56,7 +56,7 @@ from stablegrasp.task.planner import GraspResult
 from stablegrasp.task.views import TaughtView
 from stablegrasp.world import primitives
 from stablegrasp.world.primitives import PlanningArm, PrimitiveResult
-from stablegrasp.world.scenes import object_models
+from stablegrasp.world.scenes import class_names
 
 UNKNOWN_CLASS = "unknown"  # the class of a target given by its place
 
@@ -68,7 +68,7 @@ class CellArm(PlanningArm, ViewingArm, Protocol):
 def class_target_view(target: str, objects: ObjectSetConfig, appearance_dir: Path) -> TaughtView:
     """The taught overview for ``--target CLASS``: a UserError, before any device opens, when the
     class is not one of the set's, or the cell has not been taught the empty cell and every class."""
-    classes = sorted({m.class_name for m in object_models(objects)})
+    classes = class_names(objects)
     if target not in classes:
         raise UserError(f"--target {target}: not a class of the object set {objects.name} ({', '.join(classes)})")
     appearance = read_appearance(appearance_dir, objects.name)
@@ -140,8 +140,7 @@ class RealWorkcell:
         _, rgb = self.camera.capture_rgbd()
         if rgb is None:
             raise DeviceUnavailable("the wrist camera gives no colour image: set camera.align_to: color")
-        self.view.appearance.check_view(self.camera.intrinsics, self.camera.pose())
-        return self.view.detect(rgb, self.cfg.surface_z_m)
+        return self.view.look(rgb, self.camera.intrinsics, self.camera.pose(), self.cfg.surface_z_m)
 
     def move_camera_above(self, xy: tuple[float, float]) -> str | None:
         try:

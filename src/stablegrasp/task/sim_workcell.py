@@ -33,7 +33,7 @@ from stablegrasp.world.cell import side_intrinsics
 from stablegrasp.world.cameras import WristDepthCamera
 from stablegrasp.world.objects.model import Scene
 from stablegrasp.world.primitives import PrimitiveResult
-from stablegrasp.world.scenes import make_scene, object_models
+from stablegrasp.world.scenes import class_names, make_scene, object_models
 from stablegrasp.world.sim import SimCell
 
 FRAME_PERIOD_S = 0.25  # GIF frames along a planned motion, seconds of motion apart
@@ -109,7 +109,7 @@ class WristOverview(TaughtView):
         empty, world_T_camera = self._overview(sim)
         appearance = Appearance(sim.cfg.name, intrinsics, world_T_camera, empty)
         if sim.cfg.name not in PALETTE_SETS:
-            for name in sorted({m.class_name for m in object_models(sim.cfg)}):
+            for name in class_names(sim.cfg):
                 for scene in _alone(sim.cfg, name):
                     sim.load_scene(scene)
                     appearance = appearance.taught(name, self._overview(sim)[0])

@@ -54,3 +54,10 @@ class TaughtView(View):
         self.intrinsics, self.world_T_camera = appearance.intrinsics, appearance.world_T_camera
         self.background = appearance.background
         self.class_colours = appearance.colours
+
+    def look(self, rgb: np.ndarray, intrinsics: Intrinsics, world_T_camera: np.ndarray,
+             surface_z: float) -> list[Detection]:
+        """:meth:`detect` on an image the camera took with ``intrinsics`` from ``world_T_camera``, after
+        checking it lines up with the taught empty cell (a UserError when it does not)."""
+        self.appearance.check_view(intrinsics, world_T_camera)
+        return self.detect(rgb, surface_z)

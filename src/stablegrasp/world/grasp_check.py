@@ -179,10 +179,10 @@ def check_push(cell, cfg: ObjectSetConfig, scene, yaw: float, report: ClassRepor
 
 def target_scenes(cfg: ObjectSetConfig, trials: int, classes: list[str] | None = None, seed: int = 0) -> dict[str, list]:
     """Phase-1 scenes (target alone), ``trials`` per target class, from consecutive seeds."""
-    from stablegrasp.world.scenes import make_scene, object_models
+    from stablegrasp.world.scenes import class_names, make_scene
 
     with contextlib.redirect_stderr(io.StringIO()):
-        known = sorted({m.class_name for m in object_models(cfg)})
+        known = class_names(cfg)
     if classes is not None and (unknown := sorted(set(classes) - set(known))):
         raise UserError(f"--classes: {', '.join(unknown)} not in the {cfg.name} set ({', '.join(known)})")
     wanted = known if classes is None else sorted(set(classes))

@@ -68,6 +68,11 @@ def _models(name: str, mesh_dir: Path) -> tuple[ObjectModel, ...]:
     raise UserError(f"unknown object set {name!r}; choose one of {', '.join(OBJECT_SETS)}")
 
 
+def class_names(cfg: ObjectSetConfig) -> list[str]:
+    """The classes of ``cfg``'s set, sorted by name."""
+    return sorted({m.class_name for m in object_models(cfg)})
+
+
 def make_scene(cfg: ObjectSetConfig, seed: int, phase: str = "clutter", mesh_dir: Path | None = None,
                orientation: str | None = None) -> Scene:
     """A scene of ``cfg``'s set: the same ``seed`` always gives the same scene.
