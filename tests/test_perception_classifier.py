@@ -100,11 +100,26 @@ def test_weights_round_trip_and_bad_files_are_user_errors(tmp_path):
     torch.save({"format": "something-else"}, tmp_path / "other.pt")
     with pytest.raises(UserError, match="not a stablegrasp perception weights file"):
         load(tmp_path / "other.pt", "blocks")
+    with pytest.raises(UserError, match="learnt the side camera's view, not the wrist camera's"):
+        load(path, "blocks", "wrist")
+
+
+def test_a_weights_file_without_a_view_learnt_the_side_view(tmp_path):
+    """Files written before the wrist view had a classifier hold no view: they are the side camera's."""
+    path = tmp_path / "perception.pt"
+    _rigged(["0", "1"], "1", 0.12).save(path)
+    data = torch.load(path, weights_only=False)
+    del data["view"]
+    torch.save(data, path)
+    assert load(path, "blocks").view == "side"
+    with pytest.raises(UserError, match="not the wrist camera's"):
+        load(path, "blocks", "wrist")
 
 
 def test_a_set_without_shipped_weights_has_no_classifier(monkeypatch, tmp_path):
-    monkeypatch.setattr(learned, "SHIPPED_NAME", "no-such-file.pt")
+    monkeypatch.setattr(learned, "SHIPPED_NAMES", {"side": "no-such-file.pt", "wrist": "no-such-file.pt"})
     assert learned.shipped("suspension") is None
+    assert learned.shipped("blocks", "wrist") is None
 
 
 def test_train_perception_writes_weights_and_trains_again_from_its_crops(tmp_path, monkeypatch):
@@ -128,3 +143,19 @@ def test_train_perception_writes_weights_and_trains_again_from_its_crops(tmp_pat
     monkeypatch.setattr(train_perception, "render_crops", no_rendering)
     out.unlink()
     assert main(argv) == 0 and out.is_file()
+
+
+def test_train_perception_learns_the_wrist_overview_apart_from_the_side_view(tmp_path):
+    from stablegrasp.cli.main import main
+
+    argv = ["train-perception", "--objects", "suspension", "--view", "wrist", "--scenes", "10", "--epochs", "1",
+            "--out", str(tmp_path)]
+    assert main(argv) == 0
+    clf = load(tmp_path / "perception_wrist.pt", "suspension", "wrist")
+    assert clf.view == "wrist" and clf.info["crops"] > 30
+    assert not (tmp_path / "perception.pt").exists()
+    with pytest.raises(UserError, match="not the side camera's"):
+        load(tmp_path / "perception_wrist.pt", "suspension")
+    # The kept crops are the wrist's: training the side view from them is refused.
+    assert main(["train-perception", "--objects", "suspension", "--scenes", "10", "--epochs", "1",
+                 "--out", str(tmp_path)]) == 2

@@ -123,3 +123,16 @@ def test_the_simulated_overview_taught_as_a_real_cell_finds_the_parts_and_its_co
     checked = [(truth[i].class_name, swapped[j].class_name) for i, j in match_to_truth(truth, swapped)
                if truth[i].class_name in renamed]
     assert checked and all(seen == renamed[true] for true, seen in checked)
+
+
+def test_the_overview_names_blocks_with_the_wrist_classifier_where_the_package_ships_one():
+    """Blocks wear palette colours, so the taught overview names them with the classifier that learnt
+    the wrist camera's view; suspension ships none and keeps colour and silhouette."""
+    from stablegrasp.task.views import TaughtView
+
+    blocks = Appearance("blocks", INTRINSICS, np.eye(4), _scene()[1])
+    learned = TaughtView(load_config("blocks"), blocks)
+    assert learned.classifier is not None and learned.classifier.view == "wrist"
+    assert learned.classes_by == "classifier"
+    assert TaughtView(load_config("blocks"), blocks, learned=False).classes_by == "colour and silhouette"
+    assert TaughtView(load_config("suspension"), _appearance()).classifier is None

@@ -14,6 +14,10 @@ import numpy as np
 
 from stablegrasp.geometry.heightmap import Intrinsics
 
+# The cameras perception names objects through: the simulated cell's fixed side camera, or the wrist
+# camera from the overview of a taught cell (real cells have only this one).
+CAMERA_VIEWS = ("side", "wrist")
+
 
 class DepthCamera(Protocol):
     """A depth camera (in this system: on the wrist)."""

@@ -27,6 +27,7 @@ from typing import Any, Callable
 import numpy as np
 
 from stablegrasp import __version__
+from stablegrasp.interfaces import CAMERA_VIEWS
 
 GOALS = {"primitive_s": 0.3, "capture_heightmap_ms": 15.0}
 MAX_REPEATS = 10_000  # timed runs of one measure
@@ -46,7 +47,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--classes-by", choices=("learned", "shape"), default="learned",
                         help="perception: name classes with the set's shipped classifier where it has one "
                              "(default), or by colour and silhouette alone")
-    parser.add_argument("--view", choices=("side", "wrist"), default="side",
+    parser.add_argument("--view", choices=CAMERA_VIEWS, default="side",
                         help="perception: the side camera (default), or the wrist camera's overview with the "
                              "empty cell and the class colours taught as on a real cell (`real teach`)")
     parser.add_argument("--json", type=Path, help="write the figures to this JSON file")

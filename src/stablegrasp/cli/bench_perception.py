@@ -49,7 +49,6 @@ def match_to_truth(truth: Sequence[ObjectState], detections: Sequence[Detection]
 def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
     from stablegrasp.cli.bench import one_thread
     from stablegrasp.config import config_to_dict, load_config
-    from stablegrasp.perception.classifier import shipped as shipped_classifier
     from stablegrasp.task.sim_workcell import SideView, WristOverview
     from stablegrasp.world.scenes import make_scene
     from stablegrasp.world.sim import SimCell
@@ -60,12 +59,11 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
         print(f"warning: seeds {seeds.start}-{seeds.stop - 1} overlap the development seeds 1000-1099")
     cfg = load_config(args.objects, args.set)
     cell = SimCell(cfg, render_side=True)
+    learned = args.classes_by == "learned"
     if args.view == "wrist":
-        if args.classes_by == "learned" and shipped_classifier(cfg.name) is not None:
-            print("note: the wrist overview names classes by colour and silhouette (the classifier learnt the side view)")
-        view: SideView | WristOverview = WristOverview(cell)  # taught on the empty cell and one part of each class
+        view: SideView | WristOverview = WristOverview(cell, learned=learned)  # taught on the empty cell and one part of each class
     else:
-        view = SideView(cell, learned=args.classes_by == "learned")  # the empty cell, arm at home
+        view = SideView(cell, learned=learned)  # the empty cell, arm at home
 
     errors_mm: list[float] = []
     times_ms: list[float] = []
@@ -117,7 +115,7 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
                            if view.class_colours else None),
         "image_size": list(view.size),
         "resting": view.resting,
-        "classes_by": "classifier" if view.classifier else "colour and silhouette",
+        "classes_by": view.classes_by,
         "classifier": {k: v for k, v in view.classifier.info.items() if k != "history"} if view.classifier else None,
         "goals": {"center_error_mm_median": 5.0, "identification_accuracy": 0.95},
         "settings": config_to_dict(cfg),

@@ -23,6 +23,7 @@ import numpy as np
 
 from stablegrasp.cli.checks import check_range, check_seed
 from stablegrasp.errors import UserError
+from stablegrasp.interfaces import CAMERA_VIEWS
 
 if TYPE_CHECKING:  # the settings module loads only when the command runs
     from stablegrasp.config import ObjectSetConfig
@@ -41,7 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("runs/demo"), help="output folder (default runs/demo)")
     p.add_argument("--json", type=Path, help="summary JSON (default OUT/summary.json)")
     p.add_argument("--no-gif", action="store_true", help="skip the episode GIF (faster)")
-    p.add_argument("--view", choices=("side", "wrist"), default="side",
+    p.add_argument("--view", choices=CAMERA_VIEWS, default="side",
                    help="perception from the side camera (default), or from the wrist camera's overview, taught as "
                         "a real cell is (`real teach`)")
     p.set_defaults(func=run)

@@ -348,6 +348,8 @@ def run_demo(args: argparse.Namespace) -> int:
         reports = TaskPlanner(workcell, agent, plan, on_decision=on_decision).run(args.target)
         motions = arm.motions if isinstance(arm, DryRunArm) else None
     report = _run_report(args.dry_run, centre, args.target, reports, motions)
+    if view is not None:
+        report["classes_by"] = view.classes_by
     write_json(args.out / "run.json", report)
     print(f"{'dry run' if args.dry_run else 'run'}: {report['actions']} action(s), target grasped and placed: "
           f"{report['success']} -> {args.out / 'run.json'}")

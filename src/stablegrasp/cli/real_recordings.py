@@ -164,6 +164,7 @@ def run_replay(args: argparse.Namespace) -> int:
     check_output(args.out, "--out", folder=True)
     weights = resolve_policy(args.policy, objects.name, args.method)
     centres: list[tuple[float, float] | None] = [args.target_xy] * len(recording.frames)
+    view = None
     if args.target is not None:
         view = class_target_view(args.target, objects, args.appearance or args.replay / "appearance")
         centres = [class_target(recording, f, view, args.target) for f in recording.frames]
@@ -200,7 +201,7 @@ def run_replay(args: argparse.Namespace) -> int:
                      "image": image, "recorded_decision": None if then is None else asdict(then), "agrees": agrees})
     report = {"recording": str(args.replay), "object_set": objects.name, "source": h.source, "policy": str(weights),
               "method": agent.method.name, "entropy_threshold": agent.rule.threshold, "target_class": args.target,
-              "frames": rows,
+              "classes_by": view.classes_by if view else None, "frames": rows,
               "agreed_with_recorded": sum(compared), "recorded_decisions": len(compared)}
     write_json(args.out / "replay.json", report)
     agreed = f", {sum(compared)} of {len(compared)} as recorded" if compared else ""

@@ -1,4 +1,4 @@
-"""A learned class for each object perception finds: a small CNN on a top-down crop of the side image.
+"""A learned class for each object perception finds: a small CNN on a top-down crop of a camera's image.
 
 Colour and silhouette (:mod:`stablegrasp.perception.detect`) leave classes apart where they look
 alike from above: VPG's blocks wear colours drawn per scene and several cast the same silhouette on
@@ -15,7 +15,13 @@ them apart, so a CNN looks at each instance the colour-and-shape stage found:
   labelled by matching each instance to the simulated object under it, with photometric domain
   randomisation (brightness, per-channel gain, contrast, sensor noise) and shifts of a few pixels.
 
-Weights: ``weights/SET/perception.pt`` in the package, read with :func:`load`.
+One classifier serves one camera's view (``interfaces.CAMERA_VIEWS``): the side camera's oblique image under the
+simulator's headlight, or the wrist camera's overview, straight down under the room's light, which
+shade an object's faces differently. A weights file names its view, and :func:`load` refuses it for
+the other.
+
+Weights: ``weights/SET/perception.pt`` (side) and ``weights/SET/perception_wrist.pt`` (wrist) in the
+package, read with :func:`load` or :func:`shipped`.
 """
 
 from __future__ import annotations
@@ -40,7 +46,7 @@ CROP_PX = 64
 CROP_MARGIN = 1.3  # crop side over the set's longest silhouette: the whole object and a rim around it
 WIDTH = 16  # channels of the first block; each later block doubles them
 FORMAT = "stablegrasp-perception-1"
-SHIPPED_NAME = "perception.pt"
+SHIPPED_NAMES = {"side": "perception.pt", "wrist": "perception_wrist.pt"}
 SHIFT_PX = 3  # training shifts crops by up to this many pixels (the instance centre's error)
 
 
@@ -87,13 +93,14 @@ class CropNet(nn.Module):
 @dataclass
 class Classifier:
     """A trained :class:`CropNet` with what it was trained for: the set, its classes in output order,
-    and the crop's side (metres)."""
+    the crop's side (metres) and the camera view of its crops (one of ``CAMERA_VIEWS``)."""
 
     object_set: str
     classes: tuple[str, ...]
     side_m: float
     net: CropNet
     info: dict[str, Any]
+    view: str = "side"
 
     def predict(self, crops: np.ndarray, allowed: Sequence[set[str]]) -> list[str]:
         """The likeliest class of each crop (N, 4, CROP_PX, CROP_PX) among its ``allowed`` names."""
@@ -112,28 +119,32 @@ class Classifier:
     def save(self, path: Path) -> None:
         """Write the weights file atomically."""
         atomic_torch_save({"format": FORMAT, "object_set": self.object_set, "classes": list(self.classes),
-                           "side_m": self.side_m, "crop_px": CROP_PX, "width": WIDTH, "info": self.info,
+                           "side_m": self.side_m, "view": self.view, "crop_px": CROP_PX, "width": WIDTH, "info": self.info,
                            "state_dict": {k: v.cpu() for k, v in self.net.state_dict().items()}}, Path(path))
 
 
-def load(path: Path, object_set: str) -> Classifier:
-    """A classifier from its weights file; a damaged file or one for another set is a UserError."""
+def load(path: Path, object_set: str, view: str = "side") -> Classifier:
+    """A classifier from its weights file; a damaged file, or one for another set or view, is a UserError."""
     data = read_torch(Path(path), "perception weights")
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise UserError(f"{path}: not a stablegrasp perception weights file (expected format {FORMAT})")
     if data["object_set"] != object_set:
         raise UserError(f"{path}: perception weights were trained on {data['object_set']}, not {object_set}")
+    trained_view = data.get("view", "side")  # files before the wrist view's classifier learnt the side view
+    if trained_view != view:
+        raise UserError(f"{path}: perception weights learnt the {trained_view} camera's view, not the {view} camera's")
     if data["crop_px"] != CROP_PX:
         raise UserError(f"{path}: perception weights take {data['crop_px']}-pixel crops, this version {CROP_PX}")
     net = CropNet(len(data["classes"]), data["width"])
     net.load_state_dict(data["state_dict"])
-    return Classifier(object_set, tuple(data["classes"]), float(data["side_m"]), net, dict(data["info"]))
+    return Classifier(object_set, tuple(data["classes"]), float(data["side_m"]), net, dict(data["info"]), trained_view)
 
 
-def shipped(object_set: str) -> Classifier | None:
-    """The package's classifier for a set (``weights/SET/perception.pt``), or None where it has none."""
-    path = Path(str(resources.files("stablegrasp").joinpath("weights", object_set, SHIPPED_NAME)))
-    return load(path, object_set) if path.is_file() else None
+def shipped(object_set: str, view: str = "side") -> Classifier | None:
+    """The package's classifier for a set and camera view (``weights/SET/`` + ``SHIPPED_NAMES[view]``),
+    or None where it has none."""
+    path = Path(str(resources.files("stablegrasp").joinpath("weights", object_set, SHIPPED_NAMES[view])))
+    return load(path, object_set, view) if path.is_file() else None
 
 
 def _randomise(crops: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
@@ -156,12 +167,13 @@ def _randomise(crops: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
 
 
 def fit(crops: np.ndarray, labels: np.ndarray, groups: np.ndarray, classes: Sequence[str], *, object_set: str,
-        side_m: float, epochs: int, seed: int, progress: Callable[[int, float, float], None] | None = None,
+        side_m: float, epochs: int, seed: int, view: str = "side", progress: Callable[[int, float, float], None] | None = None,
         batch: int = 128, lr: float = 3e-3) -> Classifier:
     """Train a classifier on crops (N, 4, CROP_PX, CROP_PX) uint8 with class indices ``labels`` (N,).
 
     ``groups`` (N,): the scene of each crop; a tenth of the scenes is held out, and the accuracy on
     them after each epoch goes to ``progress(epoch, train_loss, held_out_accuracy)`` and ``info``.
+    ``view``: the camera view the crops came from (one of ``CAMERA_VIEWS``).
     """
     torch.manual_seed(seed)
     generator = torch.Generator().manual_seed(seed)
@@ -194,4 +206,4 @@ def fit(crops: np.ndarray, labels: np.ndarray, groups: np.ndarray, classes: Sequ
             progress(epoch + 1, history[-1]["train_loss"], accuracy)
     info = {"crops": int(len(crops)), "held_out_crops": int(held.sum()), "epochs": epochs, "seed": seed,
             "history": history}
-    return Classifier(object_set, tuple(classes), side_m, net, info)
+    return Classifier(object_set, tuple(classes), side_m, net, info, view)

@@ -21,6 +21,7 @@ import numpy as np
 from stablegrasp.config import ObjectSetConfig
 from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import SurfaceBounds
+from stablegrasp.interfaces import CAMERA_VIEWS
 from stablegrasp.perception.classifier import shipped as shipped_classifier
 from stablegrasp.perception.detect import Detection, side_image_size
 from stablegrasp.perception.teaching import OVERVIEW_XY, PALETTE_SETS, Appearance
@@ -38,7 +39,6 @@ from stablegrasp.world.sim import SimCell
 
 FRAME_PERIOD_S = 0.25  # GIF frames along a planned motion, seconds of motion apart
 PLANNING_TIMEOUT_S = 2.0
-VIEWS = ("side", "wrist")  # how a SimWorkcell perceives: the side camera, or the wrist camera's taught overview
 TEACH_SEED = 950_000  # scenes of one part to teach a class's colour from: seeds no other use draws
 TEACH_VIEWS = 4  # scenes per class, the part dropped anyhow, as a user would show it lying each way
 TEACH_TRIES = 1000
@@ -98,12 +98,12 @@ class WristOverview(TaughtView):
     class's colour from ``TEACH_VIEWS`` scenes of one part of it alone, dropped anyhow (the first
     such seeds from ``TEACH_SEED``), as a user shows a part lying each way. The colour image is the
     size the side camera's would be for the set. Blocks wear their palette, not class colours: only
-    the empty cell is taught for them.
+    the empty cell is taught for them. ``learned``: as :class:`~stablegrasp.task.views.TaughtView`'s.
 
     Build it on a cell with no objects loaded; it leaves the last teaching scene loaded.
     """
 
-    def __init__(self, sim: SimCell) -> None:
+    def __init__(self, sim: SimCell, *, learned: bool = True) -> None:
         self.size = side_image_size(object_models(sim.cfg))
         intrinsics = sim.wrist_colour_intrinsics(*self.size)
         empty, world_T_camera = self._overview(sim)
@@ -113,7 +113,7 @@ class WristOverview(TaughtView):
                 for scene in _alone(sim.cfg, name):
                     sim.load_scene(scene)
                     appearance = appearance.taught(name, self._overview(sim)[0])
-        super().__init__(sim.cfg, appearance)
+        super().__init__(sim.cfg, appearance, learned=learned)
 
     def _overview(self, sim: SimCell) -> tuple[np.ndarray, np.ndarray]:
         sim.arm.teleport(sim.view_joints(OVERVIEW_XY))
@@ -151,8 +151,8 @@ class SimWorkcell:
     def __init__(self, sim: SimCell, scene: Scene, *, frame: Frame | None = None, view: str = "side") -> None:
         self.sim = sim
         self.cfg = sim.cfg
-        if view not in VIEWS:
-            raise ValueError(f"view must be one of {VIEWS}, not {view!r}")
+        if view not in CAMERA_VIEWS:
+            raise ValueError(f"view must be one of {CAMERA_VIEWS}, not {view!r}")
         self.view: SideView | WristOverview = SideView(sim) if view == "side" else WristOverview(sim)
         sim.load_scene(scene)
         self.checker = CollisionChecker(sim.model, sim.data)

@@ -15,6 +15,7 @@ import numpy as np
 from stablegrasp.config import ObjectSetConfig
 from stablegrasp.geometry.heightmap import Intrinsics
 from stablegrasp.perception.classifier import Classifier
+from stablegrasp.perception.classifier import shipped as shipped_classifier
 from stablegrasp.perception.detect import Detection, perceive
 from stablegrasp.perception.teaching import Appearance
 from stablegrasp.world.objects.blocks import VPG_COLOURS
@@ -35,6 +36,11 @@ class View:
         self.classifier: Classifier | None = None
         self.class_colours: dict[str, np.ndarray] | None = None
 
+    @property
+    def classes_by(self) -> str:
+        """How classes are named, for reports: ``"classifier"`` or ``"colour and silhouette"``."""
+        return "classifier" if self.classifier else "colour and silhouette"
+
     def detect(self, rgb: np.ndarray, surface_z: float) -> list[Detection]:
         """The objects in ``rgb`` (H, W, 3) uint8, an image of this camera; ``surface_z``: the work
         surface's world height, metres."""
@@ -45,15 +51,18 @@ class View:
 
 class TaughtView(View):
     """The wrist camera's overview of a cell taught as :mod:`stablegrasp.perception.teaching` says:
-    its pose, calibration and empty image, and the classes' colours. Colour and silhouette name the
-    classes (the shipped classifiers learnt the side camera's view, not this one)."""
+    its pose, calibration and empty image, and the classes' colours. Where the package ships a
+    classifier of the wrist view for the set (``weights/SET/perception_wrist.pt``, learnt from
+    simulator overviews), it names the class within each taught colour; ``learned=False``, or a set
+    without one, leaves that to colour and silhouette."""
 
-    def __init__(self, cfg: ObjectSetConfig, appearance: Appearance) -> None:
+    def __init__(self, cfg: ObjectSetConfig, appearance: Appearance, *, learned: bool = True) -> None:
         super().__init__(cfg)
         self.appearance = appearance
         self.intrinsics, self.world_T_camera = appearance.intrinsics, appearance.world_T_camera
         self.background = appearance.background
         self.class_colours = appearance.colours
+        self.classifier = shipped_classifier(cfg.name, "wrist") if learned else None
 
     def look(self, rgb: np.ndarray, intrinsics: Intrinsics, world_T_camera: np.ndarray,
              surface_z: float) -> list[Detection]:
