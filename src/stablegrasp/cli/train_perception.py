@@ -106,8 +106,8 @@ def render_crops(cfg, scenes: int, view_name: str = "side") -> dict[str, np.ndar
             seeds.append(seed)
     return {"crops": np.array(crops, np.uint8), "labels": np.array(labels, np.int64),
             "scenes": np.array(seeds, np.int64), "classes": np.array(classes),
-            "side_m": np.array(crop_side_m(view.models, view.world_T_camera, cell.surface_z, view.resting)), "objects": np.array(cfg.name),
-            "view": np.array(view_name)}
+            "side_m": np.array(crop_side_m(view.models, view.world_T_camera, cell.surface_z, view.resting)),
+            "objects": np.array(cfg.name), "view": np.array(view_name)}
 
 
 def _read_crops(path: Path, objects: str, view: str) -> dict[str, np.ndarray]:

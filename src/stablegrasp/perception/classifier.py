@@ -15,9 +15,9 @@ them apart, so a CNN looks at each instance the colour-and-shape stage found:
   labelled by matching each instance to the simulated object under it, with photometric domain
   randomisation (brightness, per-channel gain, contrast, sensor noise) and shifts of a few pixels.
 
-One classifier serves one camera's view (``interfaces.CAMERA_VIEWS``): the side camera's oblique image under the
-simulator's headlight, or the wrist camera's overview, straight down under the room's light, which
-shade an object's faces differently. A weights file names its view, and :func:`load` refuses it for
+One classifier serves one camera's view (``interfaces.CAMERA_VIEWS``): the side camera's oblique
+image under the simulator's headlight, or the wrist camera's overview, straight down under the
+room's light, which shade an object's faces differently. A weights file names its view, and :func:`load` refuses it for
 the other.
 
 Weights: ``weights/SET/perception.pt`` (side) and ``weights/SET/perception_wrist.pt`` (wrist) in the
@@ -119,7 +119,8 @@ class Classifier:
     def save(self, path: Path) -> None:
         """Write the weights file atomically."""
         atomic_torch_save({"format": FORMAT, "object_set": self.object_set, "classes": list(self.classes),
-                           "side_m": self.side_m, "view": self.view, "crop_px": CROP_PX, "width": WIDTH, "info": self.info,
+                           "side_m": self.side_m, "view": self.view, "crop_px": CROP_PX, "width": WIDTH,
+                           "info": self.info,
                            "state_dict": {k: v.cpu() for k, v in self.net.state_dict().items()}}, Path(path))
 
 
@@ -167,8 +168,8 @@ def _randomise(crops: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
 
 
 def fit(crops: np.ndarray, labels: np.ndarray, groups: np.ndarray, classes: Sequence[str], *, object_set: str,
-        side_m: float, epochs: int, seed: int, view: str = "side", progress: Callable[[int, float, float], None] | None = None,
-        batch: int = 128, lr: float = 3e-3) -> Classifier:
+        side_m: float, epochs: int, seed: int, view: str = "side",
+        progress: Callable[[int, float, float], None] | None = None, batch: int = 128, lr: float = 3e-3) -> Classifier:
     """Train a classifier on crops (N, 4, CROP_PX, CROP_PX) uint8 with class indices ``labels`` (N,).
 
     ``groups`` (N,): the scene of each crop; a tenth of the scenes is held out, and the accuracy on

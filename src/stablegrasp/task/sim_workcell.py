@@ -84,9 +84,6 @@ class SideView(View):
         self.background = sim.render_side(*self.size)
         self.classifier = shipped_classifier(sim.cfg.name) if learned else None
 
-    def perceive(self, sim: SimCell) -> list[Detection]:
-        return self.detect(self.render(sim), sim.surface_z)
-
     def render(self, sim: SimCell) -> np.ndarray:
         """The side camera's image of the cell now, at the size perception asks for."""
         return sim.render_side(*self.size)
