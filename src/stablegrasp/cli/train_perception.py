@@ -88,13 +88,13 @@ def render_crops(cfg, scenes: int, view_name: str = "side") -> dict[str, np.ndar
     from stablegrasp.cli.bench_perception import match_to_truth
     from stablegrasp.perception.detect import crop_side_m
     from stablegrasp.task.sim_workcell import SideView, WristOverview
-    from stablegrasp.world.scenes import make_scene
+    from stablegrasp.world.scenes import class_names, make_scene
     from stablegrasp.world.sim import SimCell
 
     cell = SimCell(cfg, render_side=True)
     # Built on the empty cell; colour and silhouette only, as the classifier will be given their instances.
     view = SideView(cell, learned=False) if view_name == "side" else WristOverview(cell, learned=False)
-    classes = sorted({m.class_name for m in view.models})
+    classes = class_names(cfg)
     crops, labels, seeds = [], [], []
     for seed in tqdm(range(PERCEPTION_SEED_BASE, PERCEPTION_SEED_BASE + scenes), unit="scene"):
         cell.load_scene(make_scene(cfg, seed))

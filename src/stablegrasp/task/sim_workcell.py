@@ -22,7 +22,6 @@ from stablegrasp.config import ObjectSetConfig
 from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import SurfaceBounds
 from stablegrasp.interfaces import CAMERA_VIEWS
-from stablegrasp.perception.classifier import shipped as shipped_classifier
 from stablegrasp.perception.detect import Detection, side_image_size
 from stablegrasp.perception.teaching import OVERVIEW_XY, PALETTE_SETS, Appearance
 from stablegrasp.planning.motion import plan_joint_path
@@ -72,17 +71,14 @@ class SideView(View):
     for the set (:func:`~stablegrasp.perception.detect.side_image_size`).
 
     Build it on a cell with no objects loaded and the arm at home (the reference image is taken then).
-    ``learned``: name classes with the set's shipped classifier where the package has one
-    (:mod:`stablegrasp.perception.classifier`); otherwise, and with ``learned=False``, colour and
-    silhouette name them.
+    ``learned``: as :class:`~stablegrasp.task.views.View`'s, with the side camera's classifier.
     """
 
     def __init__(self, sim: SimCell, *, learned: bool = True) -> None:
-        super().__init__(sim.cfg)
+        super().__init__(sim.cfg, "side", learned=learned)
         self.size = side_image_size(self.models)
         self.intrinsics, self.world_T_camera = side_intrinsics(*self.size), sim.side_camera[1]
         self.background = sim.render_side(*self.size)
-        self.classifier = shipped_classifier(sim.cfg.name) if learned else None
 
     def render(self, sim: SimCell) -> np.ndarray:
         """The side camera's image of the cell now, at the size perception asks for."""

@@ -23,17 +23,20 @@ from stablegrasp.world.scenes import ORIENTATION, object_models
 
 
 class View:
-    """One camera's perception for ``cfg``'s set; a subclass sets the camera and the reference image."""
+    """One camera's perception for ``cfg``'s set; a subclass sets the camera and the reference image.
+    ``camera``: which view it is (one of ``interfaces.CAMERA_VIEWS``); ``learned``: name classes with
+    the package's classifier of that view for the set where it ships one, else (and with
+    ``learned=False``) by colour and silhouette."""
 
     intrinsics: Intrinsics
     world_T_camera: np.ndarray  # 4x4, OpenCV axes
     background: np.ndarray  # (H, W, 3) uint8: the empty cell from this camera
 
-    def __init__(self, cfg: ObjectSetConfig) -> None:
+    def __init__(self, cfg: ObjectSetConfig, camera: str, *, learned: bool) -> None:
         self.models = object_models(cfg)
         self.colours = VPG_COLOURS if cfg.name == "blocks" else None  # blocks wear palette colours
         self.resting = "built" if ORIENTATION[cfg.name] == "built" else "stable"  # others land on any face
-        self.classifier: Classifier | None = None
+        self.classifier: Classifier | None = shipped_classifier(cfg.name, camera) if learned else None
         self.class_colours: dict[str, np.ndarray] | None = None
 
     @property
@@ -57,12 +60,11 @@ class TaughtView(View):
     without one, leaves that to colour and silhouette."""
 
     def __init__(self, cfg: ObjectSetConfig, appearance: Appearance, *, learned: bool = True) -> None:
-        super().__init__(cfg)
+        super().__init__(cfg, "wrist", learned=learned)
         self.appearance = appearance
         self.intrinsics, self.world_T_camera = appearance.intrinsics, appearance.world_T_camera
         self.background = appearance.background
         self.class_colours = appearance.colours
-        self.classifier = shipped_classifier(cfg.name, "wrist") if learned else None
 
     def look(self, rgb: np.ndarray, intrinsics: Intrinsics, world_T_camera: np.ndarray,
              surface_z: float) -> list[Detection]:
