@@ -66,6 +66,16 @@ def test_a_taught_folder_reads_back_as_it_was_written(tmp_path):
     assert back.intrinsics == INTRINSICS and (back.background == appearance.background).all()
     np.testing.assert_allclose(back.colours["cap"], appearance.colours["cap"])
     assert back.pixels == appearance.pixels and back.missing(["cap", "shaft"]) == ["shaft"]
+    assert back.object_areas == {}  # no look measured its area: perception falls back on the model's
+
+
+def test_each_look_s_area_is_kept_and_the_median_is_one_part_s(tmp_path):
+    appearance = _appearance().measured("cap", 0.0010).measured("cap", 0.0016).measured("cap", 0.0012)
+    assert appearance.object_areas == {"cap": pytest.approx(0.0012)}
+    write_appearance(tmp_path, appearance)
+    assert read_appearance(tmp_path, "suspension").areas == {"cap": (0.0010, 0.0016, 0.0012)}
+    with pytest.raises(UserError, match="perception finds no part"):
+        appearance.measured("cap", 0.0)
 
 
 @pytest.mark.parametrize("damage, message", [
@@ -74,6 +84,8 @@ def test_a_taught_folder_reads_back_as_it_was_written(tmp_path):
     (lambda f: _edit(f, classes={"cap": {"chromaticity": [0.5, 0.5, 0.5], "pixels": 900}}), "summing to 1"),
     (lambda f: _edit(f, classes={"cap": {"chromaticity": [0.5, "red", 0.5], "pixels": 900}}), "must be float"),
     (lambda f: _edit(f, object_set="ycb"), "taught for the object set 'ycb'"),
+    (lambda f: _edit(f, classes={"cap": {"chromaticity": [0.5, 0.25, 0.25], "pixels": 900, "areas_m2": [-1e-3]}}),
+     "areas_m2 must each be > 0"),
     (lambda f: _edit(f, world_T_camera=[[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]), "rigid transform"),
 ])
 def test_a_damaged_taught_folder_is_one_clear_error(tmp_path, damage, message):
@@ -136,3 +148,37 @@ def test_the_overview_names_blocks_with_the_wrist_classifier_where_the_package_s
     assert learned.classes_by == "classifier"
     assert TaughtView(load_config("blocks"), blocks, learned=False).classes_by == "colour and silhouette"
     assert TaughtView(load_config("suspension"), _appearance()).classifier is None
+
+
+def test_touching_teeth_are_counted_by_the_area_a_lone_tooth_was_seen_to_cover():
+    """A lone tooth covers about 0.6 of its model silhouette's hull in the overview, so counted by the
+    model two touching teeth pass for one; counted by the taught area they come apart."""
+    from stablegrasp.cli.bench_perception import match_to_truth
+    from stablegrasp.task.sim_workcell import WristOverview
+    from stablegrasp.world.scenes import make_scene
+    from stablegrasp.world.sim import SimCell
+
+    cfg = load_config("teeth")
+    sim = SimCell(cfg, render_side=True)
+    view = WristOverview(sim, learned=False)
+    assert set(view.appearance.areas) == {"incisor", "molar", "premolar"}
+    assert all(len(looks) == 4 for looks in view.appearance.areas.values())
+    sim.load_scene(make_scene(cfg, 1000))  # a development scene
+    rgb, truth = view.render(sim), sim.objects()
+    found = len(match_to_truth(truth, view.detect(rgb, sim.surface_z)))
+    view.object_areas = None  # the model's silhouettes
+    assert found >= len(truth) - 1 > len(match_to_truth(truth, view.detect(rgb, sim.surface_z)))
+
+
+def test_parts_seen_about_as_large_as_their_silhouettes_are_still_counted_by_the_model():
+    """A lone suspension part covers 0.8-0.9 of its silhouette's hull: the model's area counts one
+    part and two touching parts right, so the measured areas change nothing."""
+    from stablegrasp.perception.detect import _class_groups
+    from stablegrasp.task.sim_workcell import SideView
+    from stablegrasp.world.sim import SimCell
+
+    sim = SimCell(load_config("suspension"), render_side=True)
+    view = SideView(sim, learned=False)
+    assert set(view.object_areas) == {"cap", "shaft", "spring"}
+    groups = _class_groups(view.models, view.world_T_camera[:3, 3], sim.surface_z, view.resting, None)
+    assert all(g.object_area(view.object_areas) == g.typical_area for g in groups)

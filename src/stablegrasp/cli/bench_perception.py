@@ -9,7 +9,11 @@ the set's models (and its shipped classifier, unless ``--classes-by shape``). De
 identification accuracy (true objects matched to a detection of the right class / all true objects),
 the classification accuracy (matched objects whose detection names their class / matched objects),
 missed objects (true objects without a detection), spurious detections and the confusions (matched
-objects given another class, counted as "true -> detected"). Time per image is
+objects given another class, counted as "true -> detected"). How much of each object the others
+hide is measured from the simulator (:meth:`~stablegrasp.world.sim.SimCell.visible_fractions`: its
+pixels in the image over its pixels with every other object hidden), and the objects, the identified
+and the missed are counted by that fraction (``by_visible_fraction``, bins ``VISIBLE_BINS``), so that
+a miss says whether any camera there could have seen the object. Time per image is
 perception's alone, on one thread of every library (``perceive_ms_median`` wall, ``perceive_cpu_ms_median`` CPU);
 the simulator's rendering is reported beside it (``render_ms_median``), since a real camera
 delivers the image instead.
@@ -34,6 +38,7 @@ if TYPE_CHECKING:  # the simulator and perception load only when the command run
 
 
 MATCH_GATE_M = 0.03
+VISIBLE_BINS = (0.0, 0.25, 0.5, 1.0)  # edges of the visible fraction's bins, each [lo, hi), the last closed
 DEVELOPMENT_SEEDS = range(1000, 1100)
 
 
@@ -71,6 +76,7 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
     render_ms: list[float] = []  # the simulator's, not perception's: a real camera delivers the image
     objects = identified = missed = spurious = 0
     confusions: dict[str, int] = {}
+    by_visible = np.zeros((len(VISIBLE_BINS) - 1, 3), int)  # per bin: objects, identified, missed
     with one_thread():  # the goal is per image on one core
         for seed in seeds:
             cell.load_scene(make_scene(cfg, seed))
@@ -83,6 +89,11 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
             cpu_ms.append(1e3 * (time.process_time() - cpu))
             truth = cell.objects()
             pairs = match_to_truth(truth, detections)
+            fractions = cell.visible_fractions(view.camera, *view.size)
+            found = {i: truth[i].class_name == detections[j].class_name for i, j in pairs}
+            for i, t in enumerate(truth):
+                row = min(int(np.searchsorted(VISIBLE_BINS, fractions[t.id], side="right")) - 1, len(by_visible) - 1)
+                by_visible[row] += (1, found.get(i, False), i not in found)
             objects += len(truth)
             missed += len(truth) - len(pairs)
             spurious += len(detections) - len(pairs)
@@ -105,6 +116,8 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
         "missed_objects": missed,
         "missed_fraction": missed / objects if objects else None,
         "spurious_detections": spurious,
+        "by_visible_fraction": [{"visible": [lo, hi], "objects": int(n), "identified": int(k), "missed": int(m)}
+                                for lo, hi, (n, k, m) in zip(VISIBLE_BINS, VISIBLE_BINS[1:], by_visible)],
         "confusions": dict(sorted(confusions.items(), key=lambda kv: -kv[1])),
         "perceive_ms_median": statistics.median(times_ms),
         "perceive_cpu_ms_median": statistics.median(cpu_ms),
@@ -116,6 +129,7 @@ def bench_perception(args: argparse.Namespace) -> dict[str, Any]:
         "image_size": list(view.size),
         "resting": view.resting,
         "classes_by": view.classes_by,
+        "object_areas_cm2": {k: round(1e4 * v, 3) for k, v in sorted((view.object_areas or {}).items())},
         "classifier": {k: v for k, v in view.classifier.info.items() if k != "history"} if view.classifier else None,
         "goals": {"center_error_mm_median": 5.0, "identification_accuracy": 0.95},
         "settings": config_to_dict(cfg),

@@ -255,6 +255,7 @@ def run_teach(args: argparse.Namespace) -> int:
         write_appearance,
     )
     from stablegrasp.task.real_workcell import check_view
+    from stablegrasp.task.views import TaughtView
     from stablegrasp.world.scenes import class_names
 
     cfg = load_cell_config(args.config)
@@ -291,7 +292,8 @@ def run_teach(args: argparse.Namespace) -> int:
         raise UserError("the wrist camera gave no colour image")
     if taught is None:
         kept = {} if old is None else old.colours
-        taught = Appearance(objects.name, intrinsics, pose, rgb, kept, {} if old is None else old.pixels)
+        taught = Appearance(objects.name, intrinsics, pose, rgb, kept, {} if old is None else old.pixels,
+                            {} if old is None else old.areas)
         classes_kept = ", ".join(sorted(kept))
         note = f"; kept the colours of {classes_kept} (teach them again if the lights changed)" if kept else ""
         print(f"empty cell: {intrinsics.width}x{intrinsics.height} from the overview, camera at "
@@ -299,8 +301,10 @@ def run_teach(args: argparse.Namespace) -> int:
     else:
         taught.check_view(intrinsics, pose)
         taught = taught.taught(args.class_name, rgb)
+        area = TaughtView(objects, taught, learned=False).seen_area(rgb, cfg.surface_z_m)
+        taught = taught.measured(args.class_name, area)
         print(f"{args.class_name}: chromaticity {np.round(taught.colours[args.class_name], 3).tolist()} "
-              f"over {taught.pixels[args.class_name]} pixels")
+              f"over {taught.pixels[args.class_name]} pixels, {area * 1e4:.2f} cm^2 seen")
     write_appearance(folder, taught)
     missing = taught.missing(classes)
     print(f"-> {folder}: " + (f"still to teach: {', '.join(missing)}" if missing else "every class taught"))

@@ -13,8 +13,10 @@ models and, where given, the set's trained classifier is used (no ground truth).
 3. Top-down view: each group's mask is warped onto the horizontal plane through its classes'
    mid-height (1 mm cells), where shapes keep their metric size.
 4. Instances: connected regions; a region holding several objects of a compact class is split by
-   k-means on its cells (k from its area against one silhouette's), and elongated classes (rods) are
-   found one line segment at a time (RANSAC), so that crossing rods come apart.
+   k-means on its cells (k from its area against one object's: its model's silhouette, or the area
+   a lone part was seen to cover where the silhouette would miscount, :meth:`_Group.object_area`),
+   and elongated classes (rods) are found one line segment at a time (RANSAC), so that crossing
+   rods come apart.
 5. Class within a group: where a classifier is given (:mod:`stablegrasp.perception.classifier`, a
    CNN on each instance's crop of the image), its choice among the group's classes; otherwise the
    nearest resting pose's silhouette (area, length, width on a log scale, and fill), each compared
@@ -27,7 +29,7 @@ keeps them stable from one image to the next.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
@@ -53,6 +55,7 @@ FILL_WEIGHT = 2.0  # weight of the fill difference against the log size differen
 CELL_M = 0.001  # top-down grid resolution
 REGION_M = 0.60  # side of the square top-down region around the work surface centre
 CLOSE_FRACTION = 0.25  # closing kernel, as a fraction of the narrowest silhouette in the group
+MODEL_AREA_COUNTS = (0.75, 1.5)  # seen / model area of a part for which the model's area counts parts right
 MIN_FRACTION = 0.25  # regions smaller than this fraction of the group's smallest silhouette: noise
 RANSAC_TRIALS = 300
 SMALL_OBJECT_M = 0.03  # sets with a class smaller than this are seen at the larger image size
@@ -95,7 +98,28 @@ class _Group:
     @property
     def typical_area(self) -> float:
         """Area one object's closed mask covers, averaged over the group's poses."""
-        return float(np.average([p.hull_area for p in self.poses], weights=[p.probability for p in self.poses]))
+        return _mean_hull_area(self.poses)
+
+    def object_area(self, seen: Mapping[str, float] | None) -> float:
+        """Area (square metres) of one object of the group, to count the objects in a region by.
+
+        Rounded, a unit of area counts a lone part right while the part covers 0.5 to 1.5 units, and
+        two touching parts only from 0.75 (``MODEL_AREA_COUNTS``). So the model's silhouettes
+        (:attr:`typical_area`) stay the unit unless a lone part of *every* class of the group was
+        seen (``seen``: class -> area, :func:`seen_area`) to cover less than 0.75 of its class's
+        silhouette, or 1.5 or more: then the model miscounts every class, and the mean seen area is
+        the unit. A lone tooth covers about 0.6 of its silhouette's hull, so by the model two
+        touching teeth pass for one; the suspension parts and ycb's cover 0.8-1.0, and in a group of
+        differently sized classes (a banana at 0.65 beside a lemon at 1.0, both yellow) no one
+        unit counts every pair right, and the model's stays.
+        """
+        if not seen or not self.classes or not all(c.name in seen for c in self.classes):
+            return self.typical_area
+        ratios = np.array([seen[c.name] / _mean_hull_area(c.poses) for c in self.classes])
+        low, high = MODEL_AREA_COUNTS
+        if (ratios < low).all() or (ratios >= high).all():
+            return float(np.mean([seen[c.name] for c in self.classes]))
+        return self.typical_area
 
     @property
     def elongated(self) -> bool:
@@ -119,6 +143,15 @@ class _Instance(NamedTuple):
     crop: np.ndarray
 
 
+def _mean_hull_area(poses: Sequence[Pose]) -> float:
+    """The area (square metres) the closed masks of these poses cover, weighted by how often each occurs."""
+    return float(np.average([p.hull_area for p in poses], weights=[p.probability for p in poses]))
+
+
+_Pixels = tuple[np.ndarray, np.ndarray]  # (rows, cols) of image pixels
+_GroupMask = tuple[_Group, PlaneGrid, np.ndarray, _Pixels, tuple[np.ndarray, np.ndarray]]
+
+
 def side_image_size(object_set: Sequence[ObjectModel]) -> tuple[int, int]:
     """Side image (width, height) at which to perceive this set: larger when a class is small."""
     smallest = min(float(np.ptp(np.concatenate([p.vertices for p in m.collision]), axis=0).max()) for m in object_set)
@@ -137,6 +170,7 @@ def perceive(
     resting: str = "built",
     classifier: Classifier | None = None,
     class_colours: Mapping[str, np.ndarray] | None = None,
+    object_areas: Mapping[str, float] | None = None,
 ) -> list[Detection]:
     """Every object of ``object_set``'s classes in the side image ``rgb`` (H, W, 3) uint8.
 
@@ -148,21 +182,17 @@ def perceive(
     (:mod:`stablegrasp.perception.classifier`); without it, colour and silhouette pick the class.
     ``class_colours``: chromaticities (3,) that replace the models' own for the classes named, as a
     real cell's camera sees them under its lights (:mod:`stablegrasp.perception.teaching`).
+    ``object_areas``: class -> the area (square metres) a lone part of it covers as this camera sees it
+    (:func:`seen_area`), which tells how many objects a region holds (:meth:`_Group.object_area`).
     """
-    if rgb.shape != background.shape or rgb.shape[:2] != (intrinsics.height, intrinsics.width):
-        raise ValueError(f"image {rgb.shape}, background {background.shape} and intrinsics disagree")
     camera = world_T_camera[:3, 3]
     groups = _class_groups(object_set, camera, surface_z, resting, colours, class_colours)
-    labels = _colour_labels(rgb, background, groups)
     side_m = classifier.side_m if classifier else crop_side_m(object_set, world_T_camera, surface_z, resting)
     instances: list[_Instance] = []
-    for group, (rows, cols) in zip(groups, _pixels_by_label(labels, len(groups))):
-        grid = PlaneGrid((0.0, 0.0), REGION_M, CELL_M, surface_z + group.plane_height)
-        image_from_grid = grid.image_from_grid(intrinsics, world_T_camera)
-        mask = np.zeros(labels.shape, np.uint8)
-        mask[rows, cols] = 1
-        objects = _instances(*top_down_mask(mask, grid, image_from_grid, group.close_cells), group)
-        for cells, pixels in zip(objects, image_pixels(objects, grid, image_from_grid, (rows, cols))):
+    for group, grid, image_from_grid, pixels_in, (top, corner) in _group_masks(rgb, intrinsics, world_T_camera,
+                                                                                 surface_z, background, groups):
+        objects = _instances(top, corner, group, group.object_area(object_areas))
+        for cells, pixels in zip(objects, image_pixels(objects, grid, image_from_grid, pixels_in)):
             centre = grid.to_world(*cells.mean(axis=0))
             crop = instance_crop(rgb, pixels, intrinsics, world_T_camera, grid.z0, centre, side_m)
             instances.append(_Instance(group, grid, cells, pixels, crop))
@@ -180,6 +210,38 @@ def perceive(
         Detection(i, pose.name, (float(xy[0]), float(xy[1])), pixels, area, distance, crop)
         for i, (pose, xy, pixels, area, distance, crop) in enumerate(found)
     ]
+
+
+def seen_area(rgb: np.ndarray, intrinsics: Intrinsics, world_T_camera: np.ndarray, object_set: Sequence[ObjectModel],
+              surface_z: float, background: np.ndarray, colours: np.ndarray | None = None, *, resting: str = "built",
+              class_colours: Mapping[str, np.ndarray] | None = None) -> float:
+    """The area (square metres, on its colour group's plane) of the largest region :func:`perceive`
+    finds in ``rgb`` with the same arguments, closed as its instances are; 0 if none. With one part
+    alone in view, that is what one object covers as this camera sees it: the shading, the rim that
+    blends into the background and the closing decide it, which the model's silhouette does not know
+    (a lone tooth covers about 0.6 of its silhouette's hull, a spring or a can about 0.9)."""
+    groups = _class_groups(object_set, world_T_camera[:3, 3], surface_z, resting, colours, class_colours)
+    largest = 0
+    for *_, (top, _corner) in _group_masks(rgb, intrinsics, world_T_camera, surface_z, background, groups):
+        if top.size:
+            _, _, stats, _ = cv2.connectedComponentsWithStats(top, connectivity=8)
+            largest = max(largest, int(stats[1:, cv2.CC_STAT_AREA].max(initial=0)))
+    return largest * CELL_M**2
+
+
+def _group_masks(rgb: np.ndarray, intrinsics: Intrinsics, world_T_camera: np.ndarray, surface_z: float,
+                 background: np.ndarray, groups: list[_Group]) -> Iterator[_GroupMask]:
+    """Per colour group: (group, its top-down grid, the grid's image map, the group's image pixels
+    (rows, cols), and its closed top-down mask and that window's corner, :func:`top_down_mask`'s)."""
+    if rgb.shape != background.shape or rgb.shape[:2] != (intrinsics.height, intrinsics.width):
+        raise ValueError(f"image {rgb.shape}, background {background.shape} and intrinsics disagree")
+    labels = _colour_labels(rgb, background, groups)
+    for group, (rows, cols) in zip(groups, _pixels_by_label(labels, len(groups))):
+        grid = PlaneGrid((0.0, 0.0), REGION_M, CELL_M, surface_z + group.plane_height)
+        image_from_grid = grid.image_from_grid(intrinsics, world_T_camera)
+        mask = np.zeros(labels.shape, np.uint8)
+        mask[rows, cols] = 1
+        yield group, grid, image_from_grid, (rows, cols), top_down_mask(mask, grid, image_from_grid, group.close_cells)
 
 
 def crop_side_m(object_set: Sequence[ObjectModel], world_T_camera: np.ndarray, surface_z: float, resting: str) -> float:
@@ -343,13 +405,14 @@ def _one_row(pixels: np.ndarray) -> np.ndarray:
     return pixels.reshape(1, -1, 3)
 
 
-def _instances(top: np.ndarray, corner: np.ndarray, group: _Group) -> list[np.ndarray]:
+def _instances(top: np.ndarray, corner: np.ndarray, group: _Group, object_area: float) -> list[np.ndarray]:
     """Cell coordinates (N, 2) as (col, row) of each object in a group's top-down mask, a window of
-    the grid whose corner cell is ``corner`` (col, row)."""
+    the grid whose corner cell is ``corner`` (col, row); a region holds as many objects as
+    ``object_area`` (square metres, :meth:`_Group.object_area`) goes into its area, rounded."""
     if top.size == 0:
         return []
     smallest = min(p.area for p in group.poses) / CELL_M**2
-    typical = group.typical_area / CELL_M**2
+    typical = object_area / CELL_M**2
     count, labels, stats, _ = cv2.connectedComponentsWithStats(top, connectivity=8)
     regions = []
     for k in range(1, count):

@@ -14,11 +14,14 @@ their models' colours under its lights. So a real cell is taught:
 - each **class's colour** (``real teach --class NAME``, one part of that class on the work surface):
   a chromaticity (r, g, b) / (r + g + b) measured on the largest region that differs from the empty
   cell (:func:`class_colour`). Taught again with the part lying another way, a class keeps the more
-  saturated of its colours.
+  saturated of its colours. Each look also records the **area** the part covers as perception sees
+  it (:meth:`Appearance.measured`); perception takes a class's median area as one object's when it
+  counts the objects in a region (without any, the model's silhouette).
 
 Folder (format ``stablegrasp-appearance``, version 1): ``appearance.json`` (the object set, the
 intrinsics and ``world_T_camera`` of the overview, the empty image's file, and per class its
-``chromaticity`` and how many ``pixels`` it was measured on) and ``empty_rgb.png``. Every file is
+``chromaticity``, how many ``pixels`` it was measured on and, where measured, the ``areas_m2`` of each
+look) and ``empty_rgb.png``; a folder without areas (taught before they were recorded) still reads. Every file is
 written atomically; reading checks everything and names what is wrong in one line.
 """
 
@@ -45,6 +48,7 @@ EMPTY_IMAGE = "empty_rgb.png"
 OVERVIEW_XY = (0.0, 0.0)  # world metres: the work surface's centre, the world frame's origin
 MIN_PIXELS = 50  # a class's region smaller than this is noise, not a part under the camera
 SURFACE_SHARE = 0.05  # of a part's pixels, those least like the empty cell there: its surface's own colour
+MAX_AREA_M2 = 0.36  # a part covers less than the whole top-down region perception looks at (0.6 m square)
 PALETTE_SETS = ("blocks",)  # VPG's blocks wear palette colours drawn per scene: no class colour to teach
 # The overview of a look must be the taught one: the arm returns to the same joints to a tenth of a
 # millimetre, so more than this is another pose, whose image does not line up with the empty cell's.
@@ -62,6 +66,20 @@ class Appearance:
     background: np.ndarray  # (H, W, 3) uint8 RGB: the empty cell from the overview
     colours: dict[str, np.ndarray] = field(default_factory=dict)  # class -> chromaticity (3,)
     pixels: dict[str, int] = field(default_factory=dict)  # class -> pixels its colour was measured on
+    areas: dict[str, tuple[float, ...]] = field(default_factory=dict)  # class -> m^2 a lone part covered, per look
+
+    @property
+    def object_areas(self) -> dict[str, float]:
+        """Class -> the median of its looks' areas (square metres): one object of it as perception sees it."""
+        return {name: float(np.median(looks)) for name, looks in self.areas.items() if looks}
+
+    def measured(self, class_name: str, area_m2: float) -> Appearance:
+        """This appearance with one more look's area of ``class_name`` (a part alone, as
+        :func:`~stablegrasp.perception.detect.seen_area` measures it)."""
+        if not (np.isfinite(area_m2) and area_m2 > 0):
+            raise UserError(f"{class_name}: perception finds no part in the image (area {area_m2} m^2): put one part "
+                            "on the work surface, in the camera's view")
+        return replace(self, areas={**self.areas, class_name: (*self.areas.get(class_name, ()), float(area_m2))})
 
     def taught(self, class_name: str, rgb: np.ndarray) -> Appearance:
         """This appearance with ``class_name``'s colour measured on ``rgb``, the overview with one
@@ -145,7 +163,8 @@ def write_appearance(folder: Path, appearance: Appearance) -> None:
         "intrinsics": {"width": intr.width, "height": intr.height, "fx": intr.fx, "fy": intr.fy, "cx": intr.cx, "cy": intr.cy},
         "world_T_camera": np.asarray(appearance.world_T_camera, float).tolist(),
         "empty": EMPTY_IMAGE,
-        "classes": {name: {"chromaticity": [float(v) for v in colour], "pixels": int(appearance.pixels[name])}
+        "classes": {name: {"chromaticity": [float(v) for v in colour], "pixels": int(appearance.pixels[name]),
+                           "areas_m2": [float(a) for a in appearance.areas.get(name, ())]}
                     for name, colour in sorted(appearance.colours.items())},
     })
 
@@ -157,6 +176,7 @@ Row = tuple[float, float, float, float]
 class _ClassDoc:
     chromaticity: tuple[float, float, float]
     pixels: int
+    areas_m2: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -200,6 +220,9 @@ def read_appearance(folder: Path, object_set: str | None) -> Appearance:
         if not (np.all(values >= 0) and abs(values.sum() - 1.0) < 1e-3 and c.pixels >= MIN_PIXELS):
             raise UserError(f"{index}: classes: {name!r:.40}: chromaticity must be three values >= 0 summing to 1, "
                             f"pixels at least {MIN_PIXELS}")
+        if not all(0 < a < MAX_AREA_M2 for a in c.areas_m2):
+            raise UserError(f"{index}: classes: {name!r:.40}: areas_m2 must each be > 0 and under {MAX_AREA_M2} m^2")
     return Appearance(doc.object_set, intr, pose, cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB),
                       {n: np.array(c.chromaticity, float) for n, c in classes.items()},
-                      {n: c.pixels for n, c in classes.items()})
+                      {n: c.pixels for n, c in classes.items()},
+                      {n: c.areas_m2 for n, c in classes.items() if c.areas_m2})

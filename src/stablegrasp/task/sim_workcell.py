@@ -33,7 +33,7 @@ from stablegrasp.world.cell import side_intrinsics
 from stablegrasp.world.cameras import WristDepthCamera
 from stablegrasp.world.objects.model import Scene
 from stablegrasp.world.primitives import PrimitiveResult
-from stablegrasp.world.scenes import class_names, make_scene, object_models
+from stablegrasp.world.scenes import ORIENTATION, class_names, make_scene, object_models
 from stablegrasp.world.sim import SimCell
 
 FRAME_PERIOD_S = 0.25  # GIF frames along a planned motion, seconds of motion apart
@@ -70,7 +70,9 @@ class SideView(View):
     """Perception of the simulated side camera for one object set, at the image size perception asks
     for the set (:func:`~stablegrasp.perception.detect.side_image_size`).
 
-    Build it on a cell with no objects loaded and the arm at home (the reference image is taken then).
+    Build it on a cell with no objects loaded and the arm at home (the reference image is taken then);
+    it then measures the area one part of each class covers in its images, lying as the set's parts
+    lie, as the overview is taught to (:func:`_alone_looks`), and leaves the last such scene loaded.
     ``learned``: as :class:`~stablegrasp.task.views.View`'s, with the side camera's classifier.
     """
 
@@ -79,6 +81,10 @@ class SideView(View):
         self.size = side_image_size(self.models)
         self.intrinsics, self.world_T_camera = side_intrinsics(*self.size), sim.side_camera[1]
         self.background = sim.render_side(*self.size)
+        areas: dict[str, list[float]] = {}
+        for name, rgb in _alone_looks(sim, lambda: self.render(sim), ORIENTATION[sim.cfg.name]):
+            areas.setdefault(name, []).append(self.seen_area(rgb, sim.surface_z))
+        self.object_areas = {name: float(np.median(a)) for name, a in areas.items()}
 
     def render(self, sim: SimCell) -> np.ndarray:
         """The side camera's image of the cell now, at the size perception asks for."""
@@ -90,8 +96,10 @@ class WristOverview(TaughtView):
     a real one (:mod:`stablegrasp.perception.teaching`): the empty cell from the overview, then each
     class's colour from ``TEACH_VIEWS`` scenes of one part of it alone, dropped anyhow (the first
     such seeds from ``TEACH_SEED``), as a user shows a part lying each way. The colour image is the
-    size the side camera's would be for the set. Blocks wear their palette, not class colours: only
-    the empty cell is taught for them. ``learned``: as :class:`~stablegrasp.task.views.TaughtView`'s.
+    size the side camera's would be for the set. Once every colour is taught, the area a part covers
+    is taught (``Appearance.measured``) from as many scenes of a part alone lying as the set's parts
+    lie (for teeth, the colour's scenes themselves: teeth lie anyhow). Blocks wear their palette, not class
+    colours: only the empty cell is taught for them. ``learned``: as :class:`~stablegrasp.task.views.TaughtView`'s.
 
     Build it on a cell with no objects loaded; it leaves the last teaching scene loaded.
     """
@@ -101,12 +109,16 @@ class WristOverview(TaughtView):
         intrinsics = sim.wrist_colour_intrinsics(*self.size)
         empty, world_T_camera = self._overview(sim)
         appearance = Appearance(sim.cfg.name, intrinsics, world_T_camera, empty)
-        if sim.cfg.name not in PALETTE_SETS:
-            for name in class_names(sim.cfg):
-                for scene in _alone(sim.cfg, name):
-                    sim.load_scene(scene)
-                    appearance = appearance.taught(name, self._overview(sim)[0])
+        look = lambda: self._overview(sim)[0]  # noqa: E731
+        looks = _alone_looks(sim, look, "tumble")
+        for name, rgb in looks:
+            appearance = appearance.taught(name, rgb)
         super().__init__(sim.cfg, appearance, learned=learned)
+        # A part's region depends on the colour groups, which every class's colour decides.
+        lying = ORIENTATION[sim.cfg.name]
+        for name, rgb in looks if lying == "tumble" else _alone_looks(sim, look, lying):
+            self.appearance = self.appearance.measured(name, self.seen_area(rgb, sim.surface_z))
+        self.object_areas = self.appearance.object_areas
 
     def _overview(self, sim: SimCell) -> tuple[np.ndarray, np.ndarray]:
         sim.arm.teleport(sim.view_joints(OVERVIEW_XY))
@@ -125,11 +137,27 @@ class WristOverview(TaughtView):
         return self._overview(sim)[0]
 
 
-def _alone(cfg: ObjectSetConfig, class_name: str) -> list[Scene]:
-    """The first ``TEACH_VIEWS`` scenes of one part of ``class_name`` alone, tumbled, from ``TEACH_SEED`` on."""
+def _alone_looks(sim: SimCell, look: Callable[[], np.ndarray], orientation: str) -> list[tuple[str, np.ndarray]]:
+    """(class, image) of each of :func:`_alone`'s scenes of every class, its part lying as
+    ``orientation`` says (:func:`~stablegrasp.world.scenes.make_scene`'s), loaded one after the other
+    into ``sim`` and taken by ``look``; none for a set that wears a palette (one object per colour:
+    nothing to teach or count)."""
+    if sim.cfg.name in PALETTE_SETS:
+        return []
+    looks = []
+    for name in class_names(sim.cfg):
+        for scene in _alone(sim.cfg, name, orientation):
+            sim.load_scene(scene)
+            looks.append((name, look()))
+    return looks
+
+
+def _alone(cfg: ObjectSetConfig, class_name: str, orientation: str) -> list[Scene]:
+    """The first ``TEACH_VIEWS`` scenes of one part of ``class_name`` alone, lying as ``orientation``
+    says, from ``TEACH_SEED`` on."""
     scenes = []
     for seed in range(TEACH_SEED, TEACH_SEED + TEACH_TRIES):
-        scene = make_scene(cfg, seed, "alone", orientation="tumble")
+        scene = make_scene(cfg, seed, "alone", orientation=orientation)
         if scene.objects[0].model.class_name == class_name:
             scenes.append(scene)
             if len(scenes) == TEACH_VIEWS:

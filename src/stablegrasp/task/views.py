@@ -2,8 +2,9 @@
 
 :class:`View` holds what :func:`~stablegrasp.perception.detect.perceive` needs besides the image: the
 camera's calibration, the empty cell's reference image, the set's models, its palette (VPG's blocks
-wear palette colours, not class colours), how its parts rest, and how classes are named (the set's
-classifier, or colours taught on the cell). The simulator's side camera
+wear palette colours, not class colours), how its parts rest, how classes are named (the set's
+classifier, or colours taught on the cell) and how much of the image one part of each class covers
+(measured on lone parts, :meth:`View.seen_area`). The simulator's side camera
 (:class:`~stablegrasp.task.sim_workcell.SideView`) and the wrist camera's overview of a taught cell
 (:class:`TaughtView`, real or simulated) are two of them.
 """
@@ -16,7 +17,7 @@ from stablegrasp.config import ObjectSetConfig
 from stablegrasp.geometry.heightmap import Intrinsics
 from stablegrasp.perception.classifier import Classifier
 from stablegrasp.perception.classifier import shipped as shipped_classifier
-from stablegrasp.perception.detect import Detection, perceive
+from stablegrasp.perception.detect import Detection, perceive, seen_area
 from stablegrasp.perception.teaching import Appearance
 from stablegrasp.world.objects.blocks import VPG_COLOURS
 from stablegrasp.world.scenes import ORIENTATION, object_models
@@ -33,11 +34,13 @@ class View:
     background: np.ndarray  # (H, W, 3) uint8: the empty cell from this camera
 
     def __init__(self, cfg: ObjectSetConfig, camera: str, *, learned: bool) -> None:
+        self.camera = camera
         self.models = object_models(cfg)
         self.colours = VPG_COLOURS if cfg.name == "blocks" else None  # blocks wear palette colours
         self.resting = "built" if ORIENTATION[cfg.name] == "built" else "stable"  # others land on any face
         self.classifier: Classifier | None = shipped_classifier(cfg.name, camera) if learned else None
         self.class_colours: dict[str, np.ndarray] | None = None
+        self.object_areas: dict[str, float] | None = None  # class -> m^2 a lone part covers in this view
 
     @property
     def classes_by(self) -> str:
@@ -49,7 +52,13 @@ class View:
         surface's world height, metres."""
         return perceive(rgb, self.intrinsics, self.world_T_camera, self.models, surface_z, self.background,
                         self.colours, resting=self.resting, classifier=self.classifier,
-                        class_colours=self.class_colours)
+                        class_colours=self.class_colours, object_areas=self.object_areas)
+
+    def seen_area(self, rgb: np.ndarray, surface_z: float) -> float:
+        """The area (square metres) the one part in ``rgb``, an image of this camera with that part alone
+        on the work surface, covers as perception sees it (:func:`~stablegrasp.perception.detect.seen_area`)."""
+        return seen_area(rgb, self.intrinsics, self.world_T_camera, self.models, surface_z, self.background,
+                         self.colours, resting=self.resting, class_colours=self.class_colours)
 
 
 class TaughtView(View):
@@ -65,6 +74,7 @@ class TaughtView(View):
         self.intrinsics, self.world_T_camera = appearance.intrinsics, appearance.world_T_camera
         self.background = appearance.background
         self.class_colours = appearance.colours
+        self.object_areas = appearance.object_areas
 
     def look(self, rgb: np.ndarray, intrinsics: Intrinsics, world_T_camera: np.ndarray,
              surface_z: float) -> list[Detection]:

@@ -105,6 +105,7 @@ class ColourCamera:
         self.model, self.data, self.camera_id = model, data, camera_id
         self.headlight, self.exposure = headlight, exposure
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._segmenters: dict[tuple[int, int], mujoco.Renderer] = {}
 
     def pose(self) -> np.ndarray:
         return camera_pose(self.data, self.camera_id)
@@ -133,7 +134,20 @@ class ColourCamera:
                 light[:] = value
         return image
 
+    def segment(self, width: int, height: int) -> np.ndarray:
+        """(H, W) int: the id of the geom seen at each pixel of the image :meth:`render` gives at this size,
+        -1 where none (geoms with alpha 0 are not seen)."""
+        renderer = self._segmenters.get((width, height))
+        if renderer is None:
+            renderer = mujoco.Renderer(self.model, height=height, width=width)
+            renderer.enable_segmentation_rendering()
+            self._segmenters[(width, height)] = renderer
+        renderer.update_scene(self.data, camera=self.camera_id)
+        ids, kinds = np.moveaxis(renderer.render(), -1, 0)
+        return np.where(kinds == int(mujoco.mjtObj.mjOBJ_GEOM), ids, -1)
+
     def close(self) -> None:
-        for renderer in self._renderers.values():
+        for renderer in (*self._renderers.values(), *self._segmenters.values()):
             renderer.close()
         self._renderers.clear()
+        self._segmenters.clear()

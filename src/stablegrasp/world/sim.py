@@ -223,6 +223,33 @@ class SimCell:
         assert self._wrist_colour is not None  # made by _build, which __init__ calls
         return self._wrist_colour.render(width, height)
 
+    def visible_fractions(self, camera: str, width: int, height: int) -> dict[int, float]:
+        """Object id -> the share of the object that the others leave in sight of ``camera`` (``"side"``
+        or ``"wrist"``, the wrist camera's colour stream from where the arm is now) in a ``width`` x
+        ``height`` image: its pixels in the scene over its pixels with every other object hidden (0 for
+        an object that shows no pixel alone). What the arm hides counts against neither."""
+        colour = self._side if camera == "side" else self._wrist_colour
+        assert colour is not None  # made by _build, which __init__ calls
+        bodies = {i: self.index.object_bodies[i] for i in self._classes if i not in self._removed}
+
+        def body_seen() -> np.ndarray:  # (H, W) body id at each pixel, -1 where no geom
+            geoms = colour.segment(width, height)
+            return np.where(geoms >= 0, self.model.geom_bodyid[geoms], -1)
+
+        seen = body_seen()
+        alpha = self.model.geom_rgba[:, 3].copy()
+        fractions = {}
+        try:
+            for i, body in bodies.items():
+                others = np.isin(self.model.geom_bodyid, [b for b in bodies.values() if b != body])
+                self.model.geom_rgba[others, 3] = 0.0
+                alone = int((body_seen() == body).sum())
+                self.model.geom_rgba[:, 3] = alpha
+                fractions[i] = int((seen == body).sum()) / alone if alone else 0.0
+        finally:
+            self.model.geom_rgba[:, 3] = alpha
+        return fractions
+
     def wrist_colour_intrinsics(self, width: int, height: int) -> Intrinsics:
         c = self.cfg.camera
         return Intrinsics.from_fov(width, height, c.hfov_deg, c.vfov_deg)
