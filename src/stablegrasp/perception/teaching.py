@@ -27,6 +27,7 @@ written atomically; reading checks everything and names what is wrong in one lin
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -70,8 +71,8 @@ class Appearance:
 
     @property
     def object_areas(self) -> dict[str, float]:
-        """Class -> the median of its looks' areas (square metres): one object of it as perception sees it."""
-        return {name: float(np.median(looks)) for name, looks in self.areas.items() if looks}
+        """Class -> one object of it as perception sees it (:func:`median_areas` of its looks)."""
+        return median_areas(self.areas)
 
     def measured(self, class_name: str, area_m2: float) -> Appearance:
         """This appearance with one more look's area of ``class_name`` (a part alone, as
@@ -112,6 +113,11 @@ class Appearance:
                             f"cell was taught from (at most {VIEW_TOLERANCE_M * 1000:.0f} mm and {VIEW_TOLERANCE_DEG} deg): "
                             "a dry run does not move the arm, so put it at the overview first; after a new hand-eye "
                             "calibration, teach the empty cell again (stablegrasp real teach --empty)")
+
+
+def median_areas(looks: Mapping[str, Sequence[float]]) -> dict[str, float]:
+    """Class -> the median of the areas (square metres) its lone looks covered; classes without a look left out."""
+    return {name: float(np.median(areas)) for name, areas in looks.items() if len(areas)}
 
 
 def class_colour(rgb: np.ndarray, background: np.ndarray, class_name: str = "the part") -> tuple[np.ndarray, int]:
