@@ -105,20 +105,13 @@ class ColourCamera:
         self.model, self.data, self.camera_id = model, data, camera_id
         self.headlight, self.exposure = headlight, exposure
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
-        self._segmenters: dict[tuple[int, int], mujoco.Renderer] = {}
 
     def pose(self) -> np.ndarray:
         return camera_pose(self.data, self.camera_id)
 
     def render(self, width: int = SIDE_CAMERA_SIZE[0], height: int = SIDE_CAMERA_SIZE[1]) -> np.ndarray:
         """RGB image (H, W, 3) uint8; shadows and reflections off (they cost 5x the render time)."""
-        key = (width, height)
-        renderer = self._renderers.get(key)
-        if renderer is None:
-            renderer = mujoco.Renderer(self.model, height=height, width=width)
-            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
-            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
-            self._renderers[key] = renderer
+        renderer = self._renderer(width, height)
         m, head = self.model, self.model.vis.headlight
         lights = (m.light_diffuse, m.light_specular, m.light_ambient, head.diffuse, head.ambient, head.specular)
         saved = [light.copy() for light in lights]
@@ -137,17 +130,26 @@ class ColourCamera:
     def segment(self, width: int, height: int) -> np.ndarray:
         """(H, W) int: the id of the geom seen at each pixel of the image :meth:`render` gives at this size,
         -1 where none (geoms with alpha 0 are not seen)."""
-        renderer = self._segmenters.get((width, height))
-        if renderer is None:
-            renderer = mujoco.Renderer(self.model, height=height, width=width)
-            renderer.enable_segmentation_rendering()
-            self._segmenters[(width, height)] = renderer
-        renderer.update_scene(self.data, camera=self.camera_id)
-        ids, kinds = np.moveaxis(renderer.render(), -1, 0)
+        renderer = self._renderer(width, height)
+        renderer.enable_segmentation_rendering()
+        try:
+            renderer.update_scene(self.data, camera=self.camera_id)
+            ids, kinds = np.moveaxis(renderer.render(), -1, 0)
+        finally:
+            renderer.disable_segmentation_rendering()
         return np.where(kinds == int(mujoco.mjtObj.mjOBJ_GEOM), ids, -1)
 
+    def _renderer(self, width: int, height: int) -> mujoco.Renderer:
+        """The renderer of this image size, made on first use; shadows and reflections off."""
+        renderer = self._renderers.get((width, height))
+        if renderer is None:
+            renderer = mujoco.Renderer(self.model, height=height, width=width)
+            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+            self._renderers[(width, height)] = renderer
+        return renderer
+
     def close(self) -> None:
-        for renderer in (*self._renderers.values(), *self._segmenters.values()):
+        for renderer in self._renderers.values():
             renderer.close()
         self._renderers.clear()
-        self._segmenters.clear()
