@@ -40,19 +40,32 @@ def test_two_decisions_on_the_default_scene(tmp_path):
 def test_the_demo_confirms_a_success_only_for_the_object_perception_chose():
     from stablegrasp.cli.demo import _check_targets
     from stablegrasp.interfaces import ObjectState
-    from stablegrasp.task.planner import TargetReport
+    from stablegrasp.task.planner import StepRecord, TargetReport
 
     def at(x, y):
         pose = np.eye(4)
         pose[:2, 3] = x, y
         return pose
 
-    start = [ObjectState(0, "cap", at(0.0, 0.0)), ObjectState(1, "cap", at(0.05, 0.0))]
-    claimed = TargetReport(0, "cap", (0.002, 0.001), success=True)
-    (right,) = _check_targets([claimed], start, remaining={1})
-    (wrong,) = _check_targets([claimed], start, remaining={0})  # the other cap was placed
+    def held(step):
+        return StepRecord(step, "grasp", 0, (0, 0), (0.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, True, None, holding=True)
+
+    start = [ObjectState(0, "cap", at(0.0, 0.0)), ObjectState(1, "cap", at(0.05, 0.0)),
+             ObjectState(2, "spring", at(0.0, 0.05))]
+    claimed = TargetReport(0, "cap", (0.002, 0.001), success=True, steps=[held(0)])
+    (right,) = _check_targets([claimed], start, remaining={1, 2}, held=[0])
+    (wrong,) = _check_targets([claimed], start, remaining={0, 2}, held=[1])  # the other cap was placed
     assert right["true_object"] == 0 and right["confirmed"] and right["distance_mm"] < 3
-    assert right["class_right"]
-    assert not wrong["confirmed"] and not wrong["placed"]
-    (renamed,) = _check_targets([TargetReport(0, "spring", (0.0, 0.0), success=True)], start, remaining={1})
+    assert right["class_right"] and right["claimed_object"] == 0
+    assert not wrong["confirmed"] and not wrong["placed"] and wrong["claimed_object"] == 1
+    renamed = TargetReport(0, "spring", (0.0, 0.0), success=True, steps=[held(0)])
+    (renamed,) = _check_targets([renamed], start, remaining={1, 2}, held=[0])
     assert renamed["confirmed"] and not renamed["class_right"]  # the right object, named wrongly
+    # Asked for any cap: the other cap is a target too, a spring is not; the claim is the last grasp's.
+    spring_then_cap = TargetReport(0, "cap", (0.0, 0.0), success=True, steps=[held(0), held(1)])
+    (cap,) = _check_targets([spring_then_cap], start, remaining={0}, held=[2, 1], target_class="cap")
+    assert cap["confirmed"] and cap["claimed_class"] == "cap" and not cap["placed"]
+    (spring,) = _check_targets([claimed], start, remaining={0, 1}, held=[2], target_class="cap")
+    assert not spring["confirmed"] and spring["claimed_class"] == "spring"
+    unclaimed = TargetReport(0, "cap", (0.0, 0.0), success=False, steps=[held(0)])
+    assert _check_targets([unclaimed], start, remaining={0, 2}, held=[1], target_class="cap")[0]["claimed_object"] is None

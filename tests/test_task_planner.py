@@ -190,7 +190,7 @@ def test_a_neighbour_held_while_the_target_is_unseen_is_not_the_target():
     cell.capture = capture
     cell.look = lambda: [Detection(i, c, xy, 100, 1e-3, 0.0) for i, (c, xy) in cell.objects.items() if i != 1]
     p = planner(cell)
-    first = p.tracker.update([Detection(i, c, xy, 100, 1e-3, 0.0) for i, (c, xy) in cell.objects.items()])
+    first = p.seen = p.tracker.update([Detection(i, c, xy, 100, 1e-3, 0.0) for i, (c, xy) in cell.objects.items()])
     _fixed_grasps(p, (3, 3))  # on the neighbour
     report = p.pursue(next(d for d in first if d.class_name == "spring"))
     assert not report.success and report.placed_neighbours == 1
@@ -204,7 +204,7 @@ def test_a_grasp_on_the_target_that_held_a_neighbour_is_not_a_success():
     cell = ScriptedCell(SCENE, script=[2, 1])  # the first grasp lifts the shaft, a neighbour; the second the target
     cell.look = lambda: [Detection(i, c, xy, 100, 1e-3, 0.0) for i, (c, xy) in cell.objects.items() if i != 1]
     p = planner(cell)
-    first = p.tracker.update([Detection(i, c, xy, 100, 1e-3, 0.0) for i, (c, xy) in cell.objects.items()])
+    first = p.seen = p.tracker.update([Detection(i, c, xy, 100, 1e-3, 0.0) for i, (c, xy) in cell.objects.items()])
     n = CFG.heightmap.pixels
     _fixed_grasps(p, (n // 2, n // 2))  # on the target, which the side camera no longer sees
     report = p.pursue(next(d for d in first if d.class_name == "spring"))
@@ -219,3 +219,61 @@ def test_a_target_neither_camera_sees_ends_the_attempt():
     cell.objects.pop(1)  # gone (knocked out of reach) without a grasp
     report = p.pursue(target)
     assert not report.success and "disagree" in report.ended
+
+
+def test_for_a_class_target_another_object_of_the_class_stands_in_for_a_lost_one():
+    scene = [("spring", (0.0, 0.01)), ("spring", (0.2, 0.0)), ("cap", (0.1, 0.1))]
+    n = CFG.heightmap.pixels
+    for target, stands_in in (("spring", True), ("0", False)):  # a class; an id
+        cell = ScriptedCell(scene, script=[1])
+        p = planner(cell)
+        look = cell.look
+
+        def look_once():  # perception sees the first spring once; then it has been knocked out of the cell
+            detections = look()
+            cell.objects.pop(0, None)
+            return detections
+
+        cell.look = look_once
+        _fixed_grasps(p, (n // 2, n // 2))
+        (report,) = p.run(target=target)
+        assert report.target_id == 0
+        assert report.success is stands_in and cell.placed == ([1] if stands_in else [])
+
+
+def test_for_a_class_target_a_neighbour_of_another_class_held_from_on_top_is_not_counted():
+    # The shaft lies on the spring; the grasp takes the shaft and knocks the spring 20 cm away, past
+    # the tracker's reach: the spring's id is gone and the wrist camera sees nothing at its place, as
+    # after a success, but perception still counts one spring.
+    n = CFG.heightmap.pixels
+    cell = ScriptedCell([("spring", (0.0, 0.0)), ("shaft", (0.0, 0.0))], script=[1, 0])
+    lift = cell.grasp
+
+    def grasp(*pose):
+        result = lift(*pose)
+        if cell.held == 1:
+            cell.objects[0] = ("spring", (0.2, 0.0))
+        return result
+
+    cell.grasp = grasp
+    p = planner(cell)
+    _fixed_grasps(p, (n // 2, n // 2))
+    (report,) = p.run(target="spring")
+    # The shaft was set aside, then the spring, followed to where it went, was taken.
+    assert report.success and report.placed_neighbours == 1 and cell.placed == [1, 0]
+
+
+def test_the_class_a_grasp_took_is_the_one_whose_count_fell_most():
+    from stablegrasp.task.planner import took_one_of
+
+    def look(*classes):
+        return [Detection(i, c, (0.01 * i, 0.0), 100, 1e-3, 0.0) for i, c in enumerate(classes)]
+
+    before = look("molar", "molar", "molar", "premolar", "premolar")
+    assert took_one_of(before, look("molar", "molar", "premolar", "premolar"), "molar")
+    assert not took_one_of(before, look("molar", "molar", "premolar", "premolar"), "premolar")
+    # One premolar fewer and as many molars: a premolar was taken.
+    assert took_one_of(before, look("molar", "molar", "molar", "premolar"), "premolar")
+    # Both fell by one: the counts cannot say which was taken.
+    tie = look("molar", "molar", "premolar")
+    assert not took_one_of(before, tie, "molar") and not took_one_of(before, tie, "premolar")

@@ -91,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
     reports = planner.run(target=args.target, max_targets=args.targets)
     if args.target is not None and not reports:
         raise UserError(f"--target {args.target}: perception found no such object in the scene")
-    checks = _check_targets(reports, at_start, {o.id for o in sim.objects()})
+    target_class = args.target if args.target is not None and not args.target.isdigit() else None
+    checks = _check_targets(reports, at_start, {o.id for o in sim.objects()}, cell.held_truth, target_class)
     if recorder:
         recorder.save(args.out / "episode.gif")
     summary = _summary(args, cfg, agent, scene, cell, reports, checks, weights, time.perf_counter() - started)
@@ -128,7 +129,9 @@ def _summary(args: argparse.Namespace, cfg, agent, scene, cell, reports, checks:
             "targets": checks,
             "confirmed_successes": sum(c["confirmed"] for c in checks),
             "note": "simulator only, to check the planner's belief: the objects the grasps held; per target, the "
-                    "object nearest to where perception first put it, and whether that object was placed",
+                    "object nearest to where perception first put it, whether that object was placed, and the object "
+                    "the claimed grasp held; a success is confirmed when that nearest object was placed or, for a "
+                    "class target (--target CLASS), when the claimed grasp held an object of the class",
         },
         "planning_time_s": cell.planning_times_s,
         "wall_time_s": wall_time_s,
@@ -148,17 +151,24 @@ def _check_target(target: str | None, cfg: ObjectSetConfig) -> None:
         raise UserError(f"--target {target}: {cfg.name} has no class {target!r} (its classes: {', '.join(classes)})")
 
 
-def _check_targets(reports, at_start, remaining: set[int]) -> list[dict]:
+def _check_targets(reports, at_start, remaining: set[int], held: list[int], target_class: str | None = None) -> list[dict]:
     """Per target report: the true object nearest to where perception put it, whether the planner's
     success is that object's (placed objects leave the scene, so it must be gone) and whether
-    perception named its class right."""
-    checks = []
+    perception named its class right; and the object the claimed grasp held (``held``: the objects
+    the grasps held, in order). For a class target (``--target CLASS``) any object of the class is
+    the target: the success is confirmed when the claimed grasp held one."""
+    classes = {o.id: o.class_name for o in at_start}
+    checks, holds = [], iter(held)
     for r in reports:
         distance = [float(np.hypot(*(o.pose[:2, 3] - np.asarray(r.center_xy)))) for o in at_start]
         nearest = at_start[int(np.argmin(distance))]
         placed = nearest.id not in remaining
+        grasped = [next(holds) for step in r.steps if step.holding]
+        claimed = grasped[-1] if r.success and grasped else None
+        confirmed = placed if target_class is None else claimed is not None and classes[claimed] == target_class
         checks.append({"true_object": nearest.id, "class_name": nearest.class_name,
                        "distance_mm": 1e3 * min(distance), "placed": placed,
                        "class_right": nearest.class_name == r.class_name,
-                       "confirmed": bool(r.success and placed)})
+                       "claimed_object": claimed, "claimed_class": None if claimed is None else classes[claimed],
+                       "confirmed": bool(r.success and confirmed)})
     return checks

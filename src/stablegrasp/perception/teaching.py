@@ -77,10 +77,8 @@ class Appearance:
     def measured(self, class_name: str, area_m2: float) -> Appearance:
         """This appearance with one more look's area of ``class_name`` (a part alone, as
         :func:`~stablegrasp.perception.detect.seen_area` measures it)."""
-        if not (np.isfinite(area_m2) and area_m2 > 0):
-            raise UserError(f"{class_name}: perception finds no part in the image (area {area_m2} m^2): put one part "
-                            "on the work surface, in the camera's view")
-        return replace(self, areas={**self.areas, class_name: (*self.areas.get(class_name, ()), float(area_m2))})
+        area_m2 = lone_area(class_name, area_m2)
+        return replace(self, areas={**self.areas, class_name: (*self.areas.get(class_name, ()), area_m2)})
 
     def taught(self, class_name: str, rgb: np.ndarray) -> Appearance:
         """This appearance with ``class_name``'s colour measured on ``rgb``, the overview with one
@@ -113,6 +111,15 @@ class Appearance:
                             f"cell was taught from (at most {VIEW_TOLERANCE_M * 1000:.0f} mm and {VIEW_TOLERANCE_DEG} deg): "
                             "a dry run does not move the arm, so put it at the overview first; after a new hand-eye "
                             "calibration, teach the empty cell again (stablegrasp real teach --empty)")
+
+
+def lone_area(class_name: str, area_m2: float) -> float:
+    """``area_m2``, what one part of ``class_name`` alone covered as perception sees it, checked: a
+    UserError where perception found no part."""
+    if not (np.isfinite(area_m2) and area_m2 > 0):
+        raise UserError(f"{class_name}: perception finds no part in the image (area {area_m2} m^2): put one part "
+                        "on the work surface, in the camera's view")
+    return float(area_m2)
 
 
 def median_areas(looks: Mapping[str, Sequence[float]]) -> dict[str, float]:

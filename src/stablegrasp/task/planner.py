@@ -16,7 +16,12 @@ it never reads ground truth. Per target, within the set's action budget:
    target is gone from the work surface: the side camera no longer sees it, and the wrist camera,
    looking again, no longer sees its core where it stood; otherwise the target's new centre comes
    from the side camera (tracked ids). A target the side camera no longer sees is looked for at its last place,
-   and the attempt ends when the heightmap shows nothing there either.
+   and the attempt ends when the heightmap shows nothing there either. A class target (``run(target=CLASS)``)
+   asks for any object of the class: a grasp that holds something counts when perception's counts
+   from the look before it to the look after say it took one of the class (:func:`took_one_of`), and
+   where perception loses the one pursued, the object of its class
+   nearest its last place stands in (a push in a pile of teeth leaves no way to tell which tooth was
+   the one chosen; any molar will do).
    The heightmap box follows the target only when it moved more than ``RECENTRE_M``: perception's
    centre wobbles by a millimetre or two, and a box that stays put lets "nothing changed" be read
    off two heightmaps.
@@ -27,6 +32,7 @@ wrist capture over each candidate), otherwise the detection nearest to the work-
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 from typing import Callable, Protocol, Sequence
 
@@ -122,6 +128,16 @@ class TargetReport:
     steps: list[StepRecord] = field(default_factory=list)
 
 
+def took_one_of(before: Sequence[Detection], after: Sequence[Detection], class_name: str) -> bool:
+    """Whether perception's counts at two looks say that what was taken between them is a
+    ``class_name``: its count fell, and by more than any other class's. Counts in a pile are noisy
+    (a tooth renamed or merged moves one between classes), so the class taken is the one that fell
+    most; a tie tells nothing."""
+    fell = Counter(d.class_name for d in before)
+    fell.subtract(Counter(d.class_name for d in after))
+    return fell[class_name] > 0 and all(fell[class_name] > n for c, n in fell.items() if c != class_name)
+
+
 def nearest_first(detections: Sequence[Detection]) -> list[Detection]:
     """Detections by their distance from the work surface's centre (the world origin), nearest first."""
     return sorted(detections, key=lambda d: float(np.hypot(*d.center_xy)))
@@ -145,11 +161,14 @@ class TaskPlanner:
         self.on_decision = on_decision
         self.log = log
         self.tracker = Tracker.for_push(cfg.primitive.push_length_m)
+        self.seen: list[Detection] = []  # the last look's detections
         self.steps = 0  # actions over all targets
 
     def look(self, taken: bool = False) -> list[Detection]:
-        """What the side camera sees now, tracked; ``taken``: a grasp took an object away since the last look."""
-        return self.tracker.update(self.cell.look(), taken)
+        """What the side camera sees now, tracked (kept as ``seen``); ``taken``: a grasp took an object
+        away since the last look."""
+        self.seen = self.tracker.update(self.cell.look(), taken)
+        return self.seen
 
     def order(self, detections: Sequence[Detection], target: str | None) -> list[Detection]:
         """Targets in the order to pursue: the class or id named, else the default order."""
@@ -176,13 +195,16 @@ class TaskPlanner:
         for _ in range(max_targets):
             if not queue:
                 break
-            reports.append(self.pursue(queue[0]))
+            reports.append(self.pursue(queue[0], any_of_class=target is not None and not target.isdigit()))
             queue = self.order(self.look(), target)
         return reports
 
-    def pursue(self, target: Detection) -> TargetReport:
+    def pursue(self, target: Detection, any_of_class: bool = False) -> TargetReport:
+        """Grasp ``target`` and place it in the drop zone; ``any_of_class``: the user asked for a class,
+        so where perception loses the target, the object of its class nearest its last place stands in."""
         report = TargetReport(target.id, target.class_name, target.center_xy)
-        xy = target.center_xy
+        xy, pursued = target.center_xy, target.id
+        stand_in = target.class_name if any_of_class else None
         self.log(f"target #{target.id} {target.class_name} at ({xy[0]:+.3f}, {xy[1]:+.3f})")
         relooks = 0
         guard = RepeatGuard(self.cfg.reward)
@@ -194,34 +216,45 @@ class TaskPlanner:
             excluded = guard.skip(xy, heightmap)
             if not self._shows_target(heightmap):
                 relooks += 1
-                seen = self._find(target.id)
+                seen = self._follow(self.look(), pursued, stand_in, xy)
                 if relooks > MAX_RELOOKS or seen is None:
                     report.ended = "perception and heightmap disagree about the target"
                     break
-                self.log(f"  the heightmap shows nothing at the target: looked again, now at {seen}")
-                xy = seen
+                pursued, xy = seen.id, seen.center_xy
+                self.log(f"  the heightmap shows nothing at the target: looked again, now at {xy}")
                 continue
             relooks = 0
             grid = HeightmapGrid(self.cfg.heightmap, xy)
+            before = self.seen
             record, decision = self._act(heightmap, grid, report, excluded, guard.primitive())
             guard.tried(xy, heightmap, decision, refused=record.refused is not None, missed=record.missed)
             if record.holding:
                 self.cell.place_held()
-            seen = self._find(target.id, taken=record.holding)
+            detections = self.look(taken=record.holding)
+            seen = self._follow(detections, pursued)
             if record.holding:
-                if seen is None and self._on_target(heightmap, *record.pixel) and self._left_its_place(xy, heightmap):
+                # Any object of a class target's class will do, and perception's counts say whether the
+                # grasp took one; for one object, that it took this one.
+                if (took_one_of(before, detections, stand_in) if stand_in is not None
+                        else self._took_this_one(seen, heightmap, record.pixel, xy)):
                     report.success = True
                     report.ended = "grasped and placed in the drop zone"
                     self.log(f"  held the target: placed it in the drop zone after {report.actions} actions")
                     break
                 report.placed_neighbours += 1
-                self.log("  held a neighbour: placed it aside")
+                self.log("  held a neighbour: placed it aside" + (
+                    f" (perception's counts do not say a {stand_in} was taken)" if stand_in is not None else ""))
+            if seen is None and (seen := self._follow(detections, pursued, stand_in, xy)) is not None:
+                self.log(f"  perception no longer sees #{pursued}: #{seen.id}, the {stand_in} nearest its last "
+                         "place, stands in")
             if seen is None:
                 # Perception misses objects (a tooth under others, a renamed class): look at the
                 # target's last place; the heightmap check above ends the attempt if nothing is there.
                 self.log("  the side camera no longer sees the target: looking at its last place")
-            elif np.hypot(seen[0] - xy[0], seen[1] - xy[1]) > RECENTRE_M:
-                xy = seen
+                continue
+            pursued = seen.id
+            if np.hypot(seen.center_xy[0] - xy[0], seen.center_xy[1] - xy[1]) > RECENTRE_M:
+                xy = seen.center_xy
         else:
             report.ended = f"action budget of {self.cfg.action_budget} spent"
         self.log(f"target #{target.id}: {'SUCCESS' if report.success else 'failed'} ({report.ended})")
@@ -231,6 +264,13 @@ class TaskPlanner:
         """The cells within ``half_side_m`` of the heightmap's centre, where the target should be."""
         n, half = heightmap.shape[0], max(1, int(half_side_m / self.cfg.heightmap.resolution_m))
         return heightmap[n // 2 - half:n // 2 + half + 1, n // 2 - half:n // 2 + half + 1]
+
+    def _took_this_one(self, seen: Detection | None, before: np.ndarray, pixel: tuple[int, int],
+                       xy: tuple[float, float]) -> bool:
+        """Whether a grasp at ``pixel`` of heightmap ``before`` (centred on ``xy``) that held something
+        took the pursued object itself: perception lost its track (``seen`` None), the grasp was on its
+        region, and the wrist camera no longer sees it at its place."""
+        return seen is None and self._on_target(before, *pixel) and self._left_its_place(xy, before)
 
     def _left_its_place(self, xy: tuple[float, float], before: np.ndarray) -> bool:
         """Whether the wrist camera, looking again at ``xy``, no longer sees the target's core there:
@@ -260,11 +300,16 @@ class TaskPlanner:
         _, labels = cv2.connectedComponents(occupied)
         return int(labels[row, col]) in set(np.unique(self._centre(labels)).tolist()) - {0}
 
-    def _find(self, target_id: int, taken: bool = False) -> tuple[float, float] | None:
-        for d in self.look(taken):
-            if d.id == target_id:
-                return d.center_xy
-        return None
+    @staticmethod
+    def _follow(detections: Sequence[Detection], pursued: int, stand_in: str | None = None,
+                last_xy: tuple[float, float] = (0.0, 0.0)) -> Detection | None:
+        """The detection of object ``pursued``; where there is none and ``stand_in`` names a class, the
+        detection of that class nearest ``last_xy``, the pursued object's last place."""
+        for d in detections:
+            if d.id == pursued:
+                return d
+        others = [d for d in detections if d.class_name == stand_in]
+        return min(others, key=lambda d: np.hypot(d.center_xy[0] - last_xy[0], d.center_xy[1] - last_xy[1]), default=None)
 
     def _act(self, heightmap: np.ndarray, grid: HeightmapGrid, report: TargetReport,
              excluded: Sequence[Decision], primitive: Primitive | None) -> tuple[StepRecord, Decision]:

@@ -23,7 +23,7 @@ from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import SurfaceBounds
 from stablegrasp.interfaces import CAMERA_VIEWS
 from stablegrasp.perception.detect import Detection, side_image_size
-from stablegrasp.perception.teaching import OVERVIEW_XY, PALETTE_SETS, Appearance, median_areas
+from stablegrasp.perception.teaching import OVERVIEW_XY, PALETTE_SETS, Appearance, lone_area, median_areas
 from stablegrasp.planning.motion import plan_joint_path
 from stablegrasp.planning.validity import CollisionChecker
 from stablegrasp.primitive import Primitive
@@ -83,7 +83,7 @@ class SideView(View):
         self.background = sim.render_side(*self.size)
         areas: dict[str, list[float]] = {}
         for name, rgb in _alone_looks(sim, lambda: self.render(sim), ORIENTATION[sim.cfg.name]):
-            areas.setdefault(name, []).append(self.seen_area(rgb, sim.surface_z))
+            areas.setdefault(name, []).append(lone_area(name, self.seen_area(rgb, sim.surface_z)))
         self.object_areas = median_areas(areas)
 
     def render(self, sim: SimCell) -> np.ndarray:
