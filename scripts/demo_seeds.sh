@@ -12,8 +12,9 @@ out=benchmarks/demo
 [ -z "$targets" ] || out=$out-$targets
 out=$out/$set_name
 [ -z "$targets" ] || [ "$targets" = by-class ] || { echo "the fifth argument is by-class or nothing, not $targets" >&2; exit 2; }
-classes=($(.venv/bin/python -c "import sys; from stablegrasp.config import load_config; from stablegrasp.world.scenes import class_names
-print(*class_names(load_config(sys.argv[1])))" "$set_name"))
+classes=()
+[ -z "$targets" ] || classes=($(.venv/bin/python -c "import sys; from stablegrasp.config import load_config
+from stablegrasp.world.scenes import class_names; print(*class_names(load_config(sys.argv[1])))" "$set_name"))
 runs=runs/demo_seeds/$view${targets:+-$targets}
 mkdir -p "$out" "$runs/$set_name"
 for s in $(seq "$first" "$last"); do

@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     from stablegrasp.evaluation.media import EpisodeRecorder, decision_maps, decision_panel, save_png
     from stablegrasp.policy.agent import Agent, resolve_policy
     from stablegrasp.storage import check_output, write_json
-    from stablegrasp.task.planner import TaskPlanner
+    from stablegrasp.task.planner import TaskPlanner, class_target
     from stablegrasp.task.sim_workcell import SimWorkcell
     from stablegrasp.world.scenes import make_scene
     from stablegrasp.world.sim import SimCell
@@ -91,8 +91,7 @@ def run(args: argparse.Namespace) -> int:
     reports = planner.run(target=args.target, max_targets=args.targets)
     if args.target is not None and not reports:
         raise UserError(f"--target {args.target}: perception found no such object in the scene")
-    target_class = args.target if args.target is not None and not args.target.isdigit() else None
-    checks = _check_targets(reports, at_start, {o.id for o in sim.objects()}, cell.held_truth, target_class)
+    checks = _check_targets(reports, at_start, {o.id for o in sim.objects()}, cell.held_truth, class_target(args.target))
     if recorder:
         recorder.save(args.out / "episode.gif")
     summary = _summary(args, cfg, agent, scene, cell, reports, checks, weights, time.perf_counter() - started)
@@ -142,9 +141,10 @@ def _summary(args: argparse.Namespace, cfg, agent, scene, cell, reports, checks:
 
 def _check_target(target: str | None, cfg: ObjectSetConfig) -> None:
     """``--target``: a perception id (a number) or one of the set's classes, checked before the work."""
+    from stablegrasp.task.planner import class_target
     from stablegrasp.world.scenes import class_names
 
-    if target is None or target.isdigit():
+    if class_target(target) is None:
         return
     classes = class_names(cfg)
     if target not in classes:

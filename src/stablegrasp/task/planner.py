@@ -128,6 +128,11 @@ class TargetReport:
     steps: list[StepRecord] = field(default_factory=list)
 
 
+def class_target(target: str | None) -> str | None:
+    """The class a target names: ``target`` unless it is None (the default order) or a perception id (digits)."""
+    return None if target is None or target.isdigit() else target
+
+
 def took_one_of(before: Sequence[Detection], after: Sequence[Detection], class_name: str) -> bool:
     """Whether perception's counts at two looks say that what was taken between them is a
     ``class_name``: its count fell, and by more than any other class's. Counts in a pile are noisy
@@ -195,7 +200,7 @@ class TaskPlanner:
         for _ in range(max_targets):
             if not queue:
                 break
-            reports.append(self.pursue(queue[0], any_of_class=target is not None and not target.isdigit()))
+            reports.append(self.pursue(queue[0], any_of_class=class_target(target) is not None))
             queue = self.order(self.look(), target)
         return reports
 
