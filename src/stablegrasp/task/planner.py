@@ -16,10 +16,10 @@ it never reads ground truth. Per target, within the set's action budget:
    target is gone from the work surface: the side camera no longer sees it, and the wrist camera,
    looking again, no longer sees its core where it stood; otherwise the target's new centre comes
    from the side camera (tracked ids). A target the side camera no longer sees is looked for at its last place,
-   and the attempt ends when the heightmap shows nothing there either. A class target (``run(target=CLASS)``)
-   asks for any object of the class: a grasp that holds something counts when perception's counts
-   from the look before it to the look after say it took one of the class (:func:`took_one_of`), and
-   where perception loses the one pursued, the object of its class
+   and the attempt ends when the heightmap shows nothing there either. A class target
+   (``run(target=CLASS)``) asks for any object of the class: a grasp that holds something counts
+   when perception's counts from the look before it to the look after say it took one of the class
+   (:func:`took_one_of`), and where perception loses the one pursued, the object of its class
    nearest its last place stands in (a push in a pile of teeth leaves no way to tell which tooth was
    the one chosen; any molar will do).
    The heightmap box follows the target only when it moved more than ``RECENTRE_M``: perception's
