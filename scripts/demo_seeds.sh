@@ -15,6 +15,9 @@ out=$out/$set_name
 classes=()
 [ -z "$targets" ] || classes=($(.venv/bin/python -c "import sys; from stablegrasp.config import load_config
 from stablegrasp.world.scenes import class_names; print(*class_names(load_config(sys.argv[1])))" "$set_name"))
+for c in "${classes[@]}"; do  # `--target N` names perception's object N, so such a class cannot be asked for
+  [[ "$c" =~ ^[0-9]+$ ]] && { echo "$set_name's classes are numbers, which --target reads as perception ids: no by-class run" >&2; exit 2; }
+done
 runs=runs/demo_seeds/$view${targets:+-$targets}
 mkdir -p "$out" "$runs/$set_name"
 for s in $(seq "$first" "$last"); do
