@@ -190,7 +190,7 @@ def test_a_neighbour_held_while_the_target_is_unseen_is_not_the_target():
     cell.capture = capture
     cell.look = lambda: [Detection(i, c, xy, 100, 1e-3, 0.0) for i, (c, xy) in cell.objects.items() if i != 1]
     p = planner(cell)
-    first = p.seen = p.tracker.update([Detection(i, c, xy, 100, 1e-3, 0.0) for i, (c, xy) in cell.objects.items()])
+    first = p.tracker.update([Detection(i, c, xy, 100, 1e-3, 0.0) for i, (c, xy) in cell.objects.items()])
     _fixed_grasps(p, (3, 3))  # on the neighbour
     report = p.pursue(next(d for d in first if d.class_name == "spring"))
     assert not report.success and report.placed_neighbours == 1
@@ -204,7 +204,7 @@ def test_a_grasp_on_the_target_that_held_a_neighbour_is_not_a_success():
     cell = ScriptedCell(SCENE, script=[2, 1])  # the first grasp lifts the shaft, a neighbour; the second the target
     cell.look = lambda: [Detection(i, c, xy, 100, 1e-3, 0.0) for i, (c, xy) in cell.objects.items() if i != 1]
     p = planner(cell)
-    first = p.seen = p.tracker.update([Detection(i, c, xy, 100, 1e-3, 0.0) for i, (c, xy) in cell.objects.items()])
+    first = p.tracker.update([Detection(i, c, xy, 100, 1e-3, 0.0) for i, (c, xy) in cell.objects.items()])
     n = CFG.heightmap.pixels
     _fixed_grasps(p, (n // 2, n // 2))  # on the target, which the side camera no longer sees
     report = p.pursue(next(d for d in first if d.class_name == "spring"))

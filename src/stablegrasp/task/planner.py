@@ -143,6 +143,17 @@ def took_one_of(before: Sequence[Detection], after: Sequence[Detection], class_n
     return fell[class_name] > 0 and all(fell[class_name] > n for c, n in fell.items() if c != class_name)
 
 
+def _tracked(detections: Sequence[Detection], pursued: int) -> Detection | None:
+    """The detection of object ``pursued``, or None."""
+    return next((d for d in detections if d.id == pursued), None)
+
+
+def _nearest_of(detections: Sequence[Detection], class_name: str | None, xy: tuple[float, float]) -> Detection | None:
+    """The detection of ``class_name`` nearest ``xy``; None where there is none, or no class."""
+    of_class = [d for d in detections if class_name is not None and d.class_name == class_name]
+    return min(of_class, key=lambda d: np.hypot(d.center_xy[0] - xy[0], d.center_xy[1] - xy[1]), default=None)
+
+
 def nearest_first(detections: Sequence[Detection]) -> list[Detection]:
     """Detections by their distance from the work surface's centre (the world origin), nearest first."""
     return sorted(detections, key=lambda d: float(np.hypot(*d.center_xy)))
@@ -221,7 +232,8 @@ class TaskPlanner:
             excluded = guard.skip(xy, heightmap)
             if not self._shows_target(heightmap):
                 relooks += 1
-                seen = self._follow(self.look(), pursued, stand_in, xy)
+                detections = self.look()
+                seen = _tracked(detections, pursued) or _nearest_of(detections, stand_in, xy)
                 if relooks > MAX_RELOOKS or seen is None:
                     report.ended = "perception and heightmap disagree about the target"
                     break
@@ -236,7 +248,7 @@ class TaskPlanner:
             if record.holding:
                 self.cell.place_held()
             detections = self.look(taken=record.holding)
-            seen = self._follow(detections, pursued)
+            seen = _tracked(detections, pursued)
             if record.holding:
                 # Any object of a class target's class will do, and perception's counts say whether the
                 # grasp took one; for one object, that it took this one.
@@ -249,7 +261,7 @@ class TaskPlanner:
                 report.placed_neighbours += 1
                 self.log("  held a neighbour: placed it aside" + (
                     f" (perception's counts do not say a {stand_in} was taken)" if stand_in is not None else ""))
-            if seen is None and (seen := self._follow(detections, pursued, stand_in, xy)) is not None:
+            if seen is None and (seen := _nearest_of(detections, stand_in, xy)) is not None:
                 self.log(f"  perception no longer sees #{pursued}: #{seen.id}, the {stand_in} nearest its last "
                          "place, stands in")
             if seen is None:
@@ -270,12 +282,12 @@ class TaskPlanner:
         n, half = heightmap.shape[0], max(1, int(half_side_m / self.cfg.heightmap.resolution_m))
         return heightmap[n // 2 - half:n // 2 + half + 1, n // 2 - half:n // 2 + half + 1]
 
-    def _took_this_one(self, seen: Detection | None, before: np.ndarray, pixel: tuple[int, int],
+    def _took_this_one(self, seen: Detection | None, heightmap: np.ndarray, pixel: tuple[int, int],
                        xy: tuple[float, float]) -> bool:
-        """Whether a grasp at ``pixel`` of heightmap ``before`` (centred on ``xy``) that held something
-        took the pursued object itself: perception lost its track (``seen`` None), the grasp was on its
-        region, and the wrist camera no longer sees it at its place."""
-        return seen is None and self._on_target(before, *pixel) and self._left_its_place(xy, before)
+        """Whether a grasp at ``pixel`` of ``heightmap`` (centred on ``xy``, captured before it) that
+        held something took the pursued object itself: perception lost its track (``seen`` None), the
+        grasp was on its region, and the wrist camera no longer sees it at its place."""
+        return seen is None and self._on_target(heightmap, *pixel) and self._left_its_place(xy, heightmap)
 
     def _left_its_place(self, xy: tuple[float, float], before: np.ndarray) -> bool:
         """Whether the wrist camera, looking again at ``xy``, no longer sees the target's core there:
@@ -304,17 +316,6 @@ class TaskPlanner:
         occupied = cv2.dilate(occupied_cells(heightmap).astype(np.uint8), np.ones((2 * ON_TARGET_GAP_PX + 1,) * 2, np.uint8))
         _, labels = cv2.connectedComponents(occupied)
         return int(labels[row, col]) in set(np.unique(self._centre(labels)).tolist()) - {0}
-
-    @staticmethod
-    def _follow(detections: Sequence[Detection], pursued: int, stand_in: str | None = None,
-                last_xy: tuple[float, float] = (0.0, 0.0)) -> Detection | None:
-        """The detection of object ``pursued``; where there is none and ``stand_in`` names a class, the
-        detection of that class nearest ``last_xy``, the pursued object's last place."""
-        for d in detections:
-            if d.id == pursued:
-                return d
-        others = [d for d in detections if d.class_name == stand_in]
-        return min(others, key=lambda d: np.hypot(d.center_xy[0] - last_xy[0], d.center_xy[1] - last_xy[1]), default=None)
 
     def _act(self, heightmap: np.ndarray, grid: HeightmapGrid, report: TargetReport,
              excluded: Sequence[Decision], primitive: Primitive | None) -> tuple[StepRecord, Decision]:
