@@ -4,13 +4,14 @@
         [--seeds 1000-1029] --json FILE
 
 Runs the demo's task planner (perception, the shipped policy) on each clutter scene with a class
-target, the set's classes in turn by seed (seed S asks for class S mod the number of classes, as
-``scripts/demo_seeds.sh SET FIRST LAST VIEW by-class`` does). For every grasp that held an object it
+target, the set's classes in turn by seed (:func:`asked_class`, as ``scripts/demo_seeds.sh SET FIRST
+LAST VIEW by-class`` asks). For every grasp that held an object it
 records the classes perception counted at the look before the grasp and at the look after, the
 class of the object held (simulator truth) and the class pursued. The summary crosses "the held
-object is of the target class" with two readings of the counts: the target class's count fell, and
-it fell by more than any other class's (:func:`~stablegrasp.task.planner.took_one_of`, the evidence
-the planner's success check takes, ``task/planner.py`` step 4).
+object is of the target class" with three readings of the counts: the target class's count fell; it
+fell by more than any other class's; it fell as far as another's, a tie
+(:func:`~stablegrasp.task.planner.took_one_of` True and None, the evidence the planner's success
+check takes first, ``task/planner.py`` step 4).
 """
 
 from __future__ import annotations
@@ -19,6 +20,21 @@ import argparse
 import json
 from collections import Counter
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from stablegrasp.config import ObjectSetConfig
+
+
+def asked_class(cfg: ObjectSetConfig, seed: int) -> str:
+    """The class a by-class run asks for at scene ``seed``: the set's class ``seed`` mod the number of
+    classes, or where the scene holds none of it (simulator truth: what a user knows lies in the
+    cell), the next class in the set's order that it holds."""
+    from stablegrasp.world.scenes import class_names, make_scene
+
+    classes = class_names(cfg)
+    held = {o.model.class_name for o in make_scene(cfg, seed, "clutter").objects}
+    return next(c for k in range(len(classes)) if (c := classes[(seed + k) % len(classes)]) in held)
 
 
 def main() -> None:
@@ -36,13 +52,12 @@ def main() -> None:
     from stablegrasp.storage import write_json
     from stablegrasp.task.planner import TaskPlanner, took_one_of
     from stablegrasp.task.sim_workcell import SimWorkcell
-    from stablegrasp.world.scenes import class_names, make_scene
+    from stablegrasp.world.scenes import make_scene
     from stablegrasp.world.sim import SimCell
 
     torch.set_num_threads(1)
     first, last = (int(s) for s in args.seeds.split("-"))
     cfg = load_config(args.objects)
-    classes = class_names(cfg)
     agent = Agent.load(resolve_policy("pretrained", cfg.name, "ours"), cfg)
     grasps = []
     for seed in range(first, last + 1):
@@ -59,8 +74,8 @@ def main() -> None:
             return detections
 
         planner.look = recorded
-        target = classes[seed % len(classes)]
-        planner.run(target=target)
+        target = asked_class(cfg, seed)
+        planner.run(target)
         for (_, before, _), (taken, after, held) in zip(looks, looks[1:]):
             if taken:
                 count = [Counter(d.class_name for d in ds) for ds in (before, after)]
@@ -68,8 +83,10 @@ def main() -> None:
                                "before": dict(count[0]), "after": dict(count[1]),
                                "fell": count[1][target] < count[0][target],
                                "took_one_of": took_one_of(before, after, target)})
+    for g in grasps:
+        g["fell_most"], g["tie"] = g["took_one_of"] is True, g["took_one_of"] is None
     summary = {}
-    for reading in ("fell", "took_one_of"):
+    for reading in ("fell", "fell_most", "tie"):
         for same in (True, False):
             of = [g for g in grasps if (g["held"] == g["target"]) is same]
             summary[f"{reading}: held {'the target' if same else 'another'} class"] = {

@@ -2,8 +2,8 @@
 # The whole pipeline (perception -> task plan -> motion -> decisions) over demo seeds, one JSON each,
 # and their tally: scripts/demo_seeds.sh SET [FIRST] [LAST] [VIEW] [by-class]  ->  benchmarks/demo/SET/{seed_S,summary}.json
 # (VIEW side, the default; wrist: the wrist camera's taught overview, into benchmarks/demo-wrist/SET/;
-# by-class: seed S asks for any object of the set's class S mod the number of classes, --target CLASS,
-# into benchmarks/demo[-wrist]-by-class/SET/)
+# by-class: seed S asks for any object of a class, --target CLASS, into benchmarks/demo[-wrist]-by-class/SET/:
+# the set's class S mod the number of classes, or where the scene holds none of it the next class it holds)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 set_name=$1; first=${2:-0}; last=${3:-19}; view=${4:-side}; targets=${5:-}
@@ -12,18 +12,18 @@ out=benchmarks/demo
 [ -z "$targets" ] || out=$out-$targets
 out=$out/$set_name
 [ -z "$targets" ] || [ "$targets" = by-class ] || { echo "the fifth argument is by-class or nothing, not $targets" >&2; exit 2; }
-classes=()
-[ -z "$targets" ] || classes=($(.venv/bin/python -c "import sys; from stablegrasp.config import load_config
-from stablegrasp.world.scenes import class_names; print(*class_names(load_config(sys.argv[1])))" "$set_name"))
-for c in "${classes[@]}"; do  # `--target N` names perception's object N, so such a class cannot be asked for
-  [[ "$c" =~ ^[0-9]+$ ]] && { echo "$set_name's classes are numbers, which --target reads as perception ids: no by-class run" >&2; exit 2; }
-done
+asked=()  # by-class: the class asked for at each seed, first to last
+[ -z "$targets" ] || asked=($(PYTHONPATH="scripts${PYTHONPATH:+:$PYTHONPATH}" .venv/bin/python -c "import sys
+from class_census import asked_class
+from stablegrasp.config import load_config
+cfg = load_config(sys.argv[1])
+print(*(asked_class(cfg, s) for s in range(int(sys.argv[2]), int(sys.argv[3]) + 1)))" "$set_name" "$first" "$last"))
 runs=runs/demo_seeds/$view${targets:+-$targets}
 mkdir -p "$out" "$runs/$set_name"
 for s in $(seq "$first" "$last"); do
   rm -f "$out/seed_$s.json"  # a seed that fails now must not be tallied from an earlier run
   target=()
-  [ -z "$targets" ] || target=(--target "${classes[$((s % ${#classes[@]}))]}")
+  [ -z "$targets" ] || target=(--target "${asked[$((s - first))]}")
   .venv/bin/stablegrasp demo --objects "$set_name" --seed "$s" --no-gif --view "$view" "${target[@]}" \
     --out "$runs/$set_name/$s" --json "$out/seed_$s.json" > "$runs/$set_name.$s.log" 2>&1 \
     || echo "seed $s: exit $?"

@@ -44,8 +44,9 @@ class Pursuit(NamedTuple):
     true_id: int
 
 
-def demo_pursuit(objects: str, seed: int, policy: str, planner_class: type) -> Pursuit:
-    """A :class:`Pursuit` with the demo's task planner of class ``planner_class`` (a TaskPlanner)."""
+def demo_pursuit(objects: str, seed: int, policy: str, planner_class: type, view: str = "side") -> Pursuit:
+    """A :class:`Pursuit` with the demo's task planner of class ``planner_class`` (a TaskPlanner),
+    perceiving as the demo's ``--view`` does."""
     from stablegrasp.config import load_config
     from stablegrasp.policy.agent import Agent, resolve_policy
     from stablegrasp.task.sim_workcell import SimWorkcell
@@ -55,10 +56,10 @@ def demo_pursuit(objects: str, seed: int, policy: str, planner_class: type) -> P
     cfg = load_config(objects)
     agent = Agent.load(resolve_policy(policy, cfg.name, "ours"), cfg)
     sim = SimCell(cfg, render_side=True)
-    cell = SimWorkcell(sim, make_scene(cfg, seed, "clutter"))
+    cell = SimWorkcell(sim, make_scene(cfg, seed, "clutter"), view=view)
     planner = planner_class(cell, agent, cfg, log=lambda _: None)
     at_start = sim.objects()
-    target = planner.order(planner.look(), None)[0]
+    target = planner.order(planner.look())[0]
     true_id = at_start[int(np.argmin([np.hypot(*(o.pose[:2, 3] - target.center_xy)) for o in at_start]))].id
     return Pursuit(sim, planner, target, at_start, true_id)
 

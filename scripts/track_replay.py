@@ -1,10 +1,10 @@
-"""The side camera's tracker, replayed offline on the looks of demo runs: does the target keep its id?
+"""The task planner's tracker, replayed offline on the looks of demo runs: does the target keep its id?
 
-    .venv/bin/python scripts/track_replay.py record --objects teeth --seeds 0-19 --out DIR
+    .venv/bin/python scripts/track_replay.py record --objects teeth --seeds 0-19 [--view wrist] --out DIR
     .venv/bin/python scripts/track_replay.py replay DIR --json FILE
 
-``record`` runs the demo's task planner (perception, the shipped policy, the demo's first target) on
-each scene seed and writes, for every look, what perception found before tracking (class, centre,
+``record`` runs the demo's task planner (perception from the demo's ``--view``, the shipped policy,
+the demo's first target) on each scene seed and writes, for every look, what perception found before tracking (class, centre,
 areas, shape distance; the classifier's crops in ``crops_SEED.npz``), where every simulated object
 was, the action executed since the last look (primitive, pose: x, y, z metres, yaw radians), and
 whether a grasp had just taken an object away. Recording costs the demo's time (about a
@@ -30,12 +30,13 @@ from pathlib import Path
 import numpy as np
 
 from stablegrasp.cli.record import seeds_type
+from stablegrasp.interfaces import CAMERA_VIEWS
 
 SEEN_MM = 10.0  # a detection this near the simulated target is the target
 FAR_MM = 30.0  # a target carried this far is carried past its neighbours (teeth lie 10-40 mm apart)
 
 
-def record(objects: str, seed: int, policy: str, out: Path) -> None:
+def record(objects: str, seed: int, policy: str, out: Path, view: str = "side") -> None:
     from demo_true_centre import demo_pursuit  # this folder's: the demo's planner on one scene
 
     from stablegrasp.perception.detect import Detection
@@ -62,10 +63,10 @@ def record(objects: str, seed: int, policy: str, out: Path) -> None:
             acted[0] = None
             return self.tracker.update(seen, taken)
 
-    sim, planner, target, _, true_id = demo_pursuit(objects, seed, policy, Recorder)
+    sim, planner, target, _, true_id = demo_pursuit(objects, seed, policy, Recorder, view)
     report = planner.pursue(target)
     (out / f"looks_{seed}.json").write_text(json.dumps({
-        "objects": objects, "seed": seed, "target_id": true_id, "claimed": report.success,
+        "objects": objects, "seed": seed, "view": view, "target_id": true_id, "claimed": report.success,
         "placed": true_id not in {o.id for o in sim.objects()}, "looks": looks}))
     np.savez_compressed(out / f"crops_{seed}.npz", crops=np.array(crops).reshape(-1, *(crops[0].shape if crops else (0,))))
 
@@ -158,6 +159,7 @@ def main() -> None:
     r.add_argument("--objects", default="teeth")
     r.add_argument("--seeds", type=seeds_type, default="0-19", help="e.g. 0-19 or 0,4,7-9")
     r.add_argument("--policy", default="pretrained")
+    r.add_argument("--view", choices=CAMERA_VIEWS, default="side")
     r.add_argument("--out", type=Path, required=True)
     p = sub.add_parser("replay")
     p.add_argument("folder", type=Path)
@@ -166,7 +168,7 @@ def main() -> None:
     if args.command == "record":
         args.out.mkdir(parents=True, exist_ok=True)
         for seed in args.seeds:
-            record(args.objects, seed, args.policy, args.out)
+            record(args.objects, seed, args.policy, args.out, args.view)
             print(f"seed {seed} recorded", flush=True)
         return
     result = replay(args.folder)

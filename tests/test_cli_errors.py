@@ -12,6 +12,7 @@ from stablegrasp.cli.main import main
         (["demo", "--policy", "no/such/run"], "no weights file"),
         (["demo", "--targets", "0"], "--targets must be 1..100"),
         (["demo", "--objects", "teeth", "--target", "canine"], "--target canine: teeth has no class 'canine' (its classes: incisor, molar, premolar)"),
+        (["demo", "--target-id", "-1"], "--target-id must be 0..99, not -1"),
         (["evaluate", "--objects", "suspension", "--policy", "no/such/run"], "no weights file"),
         (["evaluate", "--objects", "suspension", "--policy", "x", "--episodes", "0"], "--episodes must be > 0"),
         (["evaluate", "--objects", "suspension", "--policy", "pretrained", "--entropy-threshold", "nan"],

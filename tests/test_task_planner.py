@@ -73,7 +73,7 @@ def test_default_target_is_nearest_the_centre_and_a_grasp_that_removes_it_succee
 
 def test_named_class_and_a_held_neighbour_is_placed_aside():
     cell = ScriptedCell(SCENE, script=[2, 0])
-    (report,) = planner(cell).run(target="cap")
+    (report,) = planner(cell).run(target_class="cap")
     assert report.class_name == "cap" and report.success
     assert report.placed_neighbours == 1 and cell.placed == [2, 0]
 
@@ -93,9 +93,17 @@ def test_an_empty_heightmap_at_the_target_means_look_again_then_give_up():
     assert cell.looks >= 3
 
 
-@pytest.mark.parametrize("target", ["spoon", "17"])
+@pytest.mark.parametrize("target", [{"target_class": "spoon"}, {"target_id": 17}])
 def test_an_unknown_target_gives_no_report(target):
-    assert planner(ScriptedCell(SCENE, script=[])).run(target=target) == []
+    assert planner(ScriptedCell(SCENE, script=[])).run(**target) == []
+
+
+def test_a_class_named_by_digits_is_a_class_not_a_perception_id():
+    # Blocks' classes are numbers: class "1" is the second object here, and perception's object 1 is of class "0".
+    cell = ScriptedCell([("0", (0.0, 0.0)), ("0", (0.05, 0.0)), ("1", (0.1, 0.0))], script=[])
+    p = planner(cell)
+    assert [d.id for d in p.order(p.look(), target_class="1")] == [2]
+    assert [d.id for d in p.order(p.look(), target_id=1)] == [1]
 
 
 def test_an_action_that_was_refused_or_changed_nothing_is_not_repeated():
@@ -177,6 +185,23 @@ def _fixed_grasps(p, pixel):
     p.agent.act = lambda hm, **kw: Action(decision, decision, 0.0, explored=False)
 
 
+def _class_target_run(cell, target_class, after_grasp):
+    """The planner's report on ``cell`` for ``target_class``, every grasp at the heightmap's centre and
+    ``after_grasp(cell)`` run after each (what else the grasp did to the scene)."""
+    lift = cell.grasp
+
+    def grasp(*pose):
+        result = lift(*pose)
+        after_grasp(cell)
+        return result
+
+    cell.grasp = grasp
+    p = planner(cell)
+    _fixed_grasps(p, (CFG.heightmap.pixels // 2,) * 2)
+    (report,) = p.run(target_class=target_class)
+    return report
+
+
 def test_a_neighbour_held_while_the_target_is_unseen_is_not_the_target():
     n = CFG.heightmap.pixels
     cell = ScriptedCell(SCENE, script=[2])  # the grasp lifts the shaft, a neighbour
@@ -224,7 +249,7 @@ def test_a_target_neither_camera_sees_ends_the_attempt():
 def test_for_a_class_target_another_object_of_the_class_stands_in_for_a_lost_one():
     scene = [("spring", (0.0, 0.01)), ("spring", (0.2, 0.0)), ("cap", (0.1, 0.1))]
     n = CFG.heightmap.pixels
-    for target, stands_in in (("spring", True), ("0", False)):  # a class; an id
+    for target, stands_in in (({"target_class": "spring"}, True), ({"target_id": 0}, False)):
         cell = ScriptedCell(scene, script=[1])
         p = planner(cell)
         look = cell.look
@@ -236,7 +261,7 @@ def test_for_a_class_target_another_object_of_the_class_stands_in_for_a_lost_one
 
         cell.look = look_once
         _fixed_grasps(p, (n // 2, n // 2))
-        (report,) = p.run(target=target)
+        (report,) = p.run(**target)
         assert report.target_id == 0
         assert report.success is stands_in and cell.placed == ([1] if stands_in else [])
 
@@ -245,22 +270,28 @@ def test_for_a_class_target_a_neighbour_of_another_class_held_from_on_top_is_not
     # The shaft lies on the spring; the grasp takes the shaft and knocks the spring 20 cm away, past
     # the tracker's reach: the spring's id is gone and the wrist camera sees nothing at its place, as
     # after a success, but perception still counts one spring.
-    n = CFG.heightmap.pixels
     cell = ScriptedCell([("spring", (0.0, 0.0)), ("shaft", (0.0, 0.0))], script=[1, 0])
-    lift = cell.grasp
 
-    def grasp(*pose):
-        result = lift(*pose)
+    def knock_the_spring_away(cell):
         if cell.held == 1:
             cell.objects[0] = ("spring", (0.2, 0.0))
-        return result
 
-    cell.grasp = grasp
-    p = planner(cell)
-    _fixed_grasps(p, (n // 2, n // 2))
-    (report,) = p.run(target="spring")
+    report = _class_target_run(cell, "spring", knock_the_spring_away)
     # The shaft was set aside, then the spring, followed to where it went, was taken.
     assert report.success and report.placed_neighbours == 1 and cell.placed == [1, 0]
+
+
+def test_for_a_class_target_taking_the_one_pursued_counts_where_the_counts_say_nothing():
+    # Blocks: the grasp takes the pursued "7" while perception renames a "3" far off as a "4", so two
+    # classes' counts fall by one and the counts cannot tell which was taken; then the planner asks
+    # whether it took the one pursued: gone from perception, and from the wrist camera's view of its place.
+    cell = ScriptedCell([("7", (0.0, 0.0)), ("3", (0.2, 0.0))], script=[0])
+
+    def rename_the_3(cell):
+        cell.objects[1] = ("4", (0.2, 0.0))
+
+    report = _class_target_run(cell, "7", rename_the_3)
+    assert report.success and report.actions == 1 and cell.placed == [0]
 
 
 def test_the_class_a_grasp_took_is_the_one_whose_count_fell_most():
@@ -276,4 +307,5 @@ def test_the_class_a_grasp_took_is_the_one_whose_count_fell_most():
     assert took_one_of(before, look("molar", "molar", "molar", "premolar"), "premolar")
     # Both fell by one: the counts cannot say which was taken.
     tie = look("molar", "molar", "premolar")
-    assert not took_one_of(before, tie, "molar") and not took_one_of(before, tie, "premolar")
+    assert took_one_of(before, tie, "molar") is None and took_one_of(before, tie, "premolar") is None
+    assert took_one_of(before, tie, "incisor") is False

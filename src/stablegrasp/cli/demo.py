@@ -1,6 +1,6 @@
 """`stablegrasp demo`: the whole pipeline on a default scene with the shipped weights.
 
-    stablegrasp demo [--objects suspension] [--seed 0] [--target CLASS] [--targets N]
+    stablegrasp demo [--objects suspension] [--seed 0] [--target CLASS | --target-id N] [--targets N]
                      [--policy pretrained] [--method ours] [--out DIR] [--json FILE] [--no-gif] [--view side|wrist]
 
 perception (side camera, or with ``--view wrist`` the wrist camera's overview taught as on a real
@@ -28,14 +28,16 @@ from stablegrasp.interfaces import CAMERA_VIEWS
 if TYPE_CHECKING:  # the settings module loads only when the command runs
     from stablegrasp.config import ObjectSetConfig
 
-MAX_TARGETS = 100  # more than any scene holds
+MAX_TARGETS = 100  # more objects than any scene holds
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="the whole pipeline on a default scene with the shipped weights")
     p.add_argument("--objects", default="suspension", help="object set (default suspension)")
     p.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
-    p.add_argument("--target", help="class (e.g. spring) or perception id of the target; default: planner's order")
+    target = p.add_mutually_exclusive_group()
+    target.add_argument("--target", metavar="CLASS", help="any object of this class (e.g. spring); default: planner's order")
+    target.add_argument("--target-id", type=int, metavar="N", help="perception's object N (the ids the demo prints)")
     p.add_argument("--targets", type=int, default=1, help="how many targets to pursue one after another (default 1)")
     p.add_argument("--policy", default="pretrained", help="pretrained, a run directory or a weights file")
     p.add_argument("--method", choices=("ours", "vpg"), default="ours")
@@ -55,12 +57,14 @@ def run(args: argparse.Namespace) -> int:
     from stablegrasp.evaluation.media import EpisodeRecorder, decision_maps, decision_panel, save_png
     from stablegrasp.policy.agent import Agent, resolve_policy
     from stablegrasp.storage import check_output, write_json
-    from stablegrasp.task.planner import TaskPlanner, class_target
+    from stablegrasp.task.planner import TaskPlanner
     from stablegrasp.task.sim_workcell import SimWorkcell
     from stablegrasp.world.scenes import make_scene
     from stablegrasp.world.sim import SimCell
 
     check_range("--targets", args.targets, 1, MAX_TARGETS)
+    if args.target_id is not None:  # the first look numbers the scene's objects from 0
+        check_range("--target-id", args.target_id, 0, MAX_TARGETS - 1)
     check_seed(args.seed)
     check_output(args.out, "--out", folder=True)
     check_output(args.json, "--json")
@@ -88,10 +92,11 @@ def run(args: argparse.Namespace) -> int:
     at_start = sim.objects()  # ground truth, kept aside to check the planner's claims afterwards
     if recorder:
         recorder.frame()
-    reports = planner.run(target=args.target, max_targets=args.targets)
-    if args.target is not None and not reports:
-        raise UserError(f"--target {args.target}: perception found no such object in the scene")
-    checks = _check_targets(reports, at_start, {o.id for o in sim.objects()}, cell.held_truth, class_target(args.target))
+    reports = planner.run(args.target, args.targets, target_id=args.target_id)
+    if not reports and (args.target is not None or args.target_id is not None):
+        named = f"--target {args.target}" if args.target is not None else f"--target-id {args.target_id}"
+        raise UserError(f"{named}: perception found no such object in the scene")
+    checks = _check_targets(reports, at_start, {o.id for o in sim.objects()}, cell.held_truth, args.target)
     if recorder:
         recorder.save(args.out / "episode.gif")
     summary = _summary(args, cfg, agent, scene, cell, reports, checks, weights, time.perf_counter() - started)
@@ -134,17 +139,17 @@ def _summary(args: argparse.Namespace, cfg, agent, scene, cell, reports, checks:
         },
         "planning_time_s": cell.planning_times_s,
         "wall_time_s": wall_time_s,
-        "settings": {"policy": str(weights), "target": args.target, "view": args.view, "config": config_to_dict(cfg)},
+        "settings": {"policy": str(weights), "target": args.target, "target_id": args.target_id, "view": args.view,
+                     "config": config_to_dict(cfg)},
         "version": __version__,
     }
 
 
 def _check_target(target: str | None, cfg: ObjectSetConfig) -> None:
-    """``--target``: a perception id (a number) or one of the set's classes, checked before the work."""
-    from stablegrasp.task.planner import class_target
+    """``--target``: one of the set's classes, checked before the work."""
     from stablegrasp.world.scenes import class_names
 
-    if class_target(target) is None:
+    if target is None:
         return
     classes = class_names(cfg)
     if target not in classes:

@@ -17,9 +17,10 @@ it never reads ground truth. Per target, within the set's action budget:
    looking again, no longer sees its core where it stood; otherwise the target's new centre comes
    from the side camera (tracked ids). A target the side camera no longer sees is looked for at its last place,
    and the attempt ends when the heightmap shows nothing there either. A class target
-   (``run(target=CLASS)``) asks for any object of the class: a grasp that holds something counts
+   (``run(target_class=CLASS)``) asks for any object of the class: a grasp that holds something counts
    when perception's counts from the look before it to the look after say it took one of the class
-   (:func:`took_one_of`), and where perception loses the one pursued, the object of its class
+   (:func:`took_one_of`; where they cannot tell, when it took the one pursued, as above), and where
+   perception loses the one pursued, the object of its class
    nearest its last place stands in (a push in a pile of teeth leaves no way to tell which tooth was
    the one chosen; any molar will do).
    The heightmap box follows the target only when it moved more than ``RECENTRE_M``: perception's
@@ -128,19 +129,19 @@ class TargetReport:
     steps: list[StepRecord] = field(default_factory=list)
 
 
-def class_target(target: str | None) -> str | None:
-    """The class a target names: ``target`` unless it is None (the default order) or a perception id (digits)."""
-    return None if target is None or target.isdigit() else target
-
-
-def took_one_of(before: Sequence[Detection], after: Sequence[Detection], class_name: str) -> bool:
-    """Whether perception's counts at two looks say that what was taken between them is a
-    ``class_name``: its count fell, and by more than any other class's. Counts in a pile are noisy
-    (a tooth renamed or merged moves one between classes), so the class taken is the one that fell
-    most; a tie tells nothing."""
+def took_one_of(before: Sequence[Detection], after: Sequence[Detection], class_name: str) -> bool | None:
+    """What perception's counts at two looks say of whether what was taken between them is a
+    ``class_name``: True where its count fell by more than any other class's, None where it fell and
+    another class's fell as far (a tie tells nothing), False otherwise. Counts are noisy (a tooth
+    renamed or merged, a block seen on another face, moves one between classes), so the class taken
+    is the one that fell most."""
     fell = Counter(d.class_name for d in before)
     fell.subtract(Counter(d.class_name for d in after))
-    return fell[class_name] > 0 and all(fell[class_name] > n for c, n in fell.items() if c != class_name)
+    mine = fell[class_name]
+    others = max((n for c, n in fell.items() if c != class_name), default=0)
+    if mine <= 0 or others > mine:
+        return False
+    return True if mine > others else None
 
 
 def _tracked(detections: Sequence[Detection], pursued: int) -> Detection | None:
@@ -186,10 +187,12 @@ class TaskPlanner:
         self.seen = self.tracker.update(self.cell.look(), taken)
         return self.seen
 
-    def order(self, detections: Sequence[Detection], target: str | None) -> list[Detection]:
-        """Targets in the order to pursue: the class or id named, else the default order."""
-        if target is not None:
-            return nearest_first([d for d in detections if d.class_name == target or str(d.id) == target])
+    def order(self, detections: Sequence[Detection], target_class: str | None = None,
+              target_id: int | None = None) -> list[Detection]:
+        """Targets in the order to pursue: the objects of the class named, or the object of the
+        perception id named, else the default order."""
+        if target_class is not None or target_id is not None:
+            return nearest_first([d for d in detections if d.class_name == target_class or d.id == target_id])
         if self.cfg.surface == "bin":
             return sorted(detections, key=self._height_at, reverse=True)
         return nearest_first(detections)
@@ -199,20 +202,24 @@ class TaskPlanner:
             return -np.inf
         return float(self._centre(self.cell.capture(d.center_xy)).max())
 
-    def run(self, target: str | None = None, max_targets: int = 1) -> list[TargetReport]:
+    def run(self, target_class: str | None = None, max_targets: int = 1, *,
+            target_id: int | None = None) -> list[TargetReport]:
+        """Pursue up to ``max_targets`` targets one after another: any object of ``target_class``, or
+        perception's object ``target_id``, or (neither given) the planner's own choice."""
         detections = self.look()
         self.log(f"perception: {len(detections)} objects: " + ", ".join(
             f"#{d.id} {d.class_name} ({d.center_xy[0]:+.3f}, {d.center_xy[1]:+.3f})" for d in detections))
-        queue = self.order(detections, target)
+        queue = self.order(detections, target_class, target_id)
         if not queue:
-            self.log(f"no {'object' if target is None else repr(target)} to grasp")
+            named = repr(target_class) if target_class is not None else f"#{target_id}" if target_id is not None else "object"
+            self.log(f"no {named} to grasp")
             return []
         reports = []
         for _ in range(max_targets):
             if not queue:
                 break
-            reports.append(self.pursue(queue[0], any_of_class=class_target(target) is not None))
-            queue = self.order(self.look(), target)
+            reports.append(self.pursue(queue[0], any_of_class=target_class is not None))
+            queue = self.order(self.look(), target_class, target_id)
         return reports
 
     def pursue(self, target: Detection, any_of_class: bool = False) -> TargetReport:
@@ -251,9 +258,11 @@ class TaskPlanner:
             seen = _tracked(detections, pursued)
             if record.holding:
                 # Any object of a class target's class will do, and perception's counts say whether the
-                # grasp took one; for one object, that it took this one.
-                if (took_one_of(before, detections, stand_in) if stand_in is not None
-                        else self._took_this_one(seen, heightmap, record.pixel, xy)):
+                # grasp took one; where they cannot tell, and for one object, whether it took this one.
+                took = took_one_of(before, detections, stand_in) if stand_in is not None else None
+                if took is None:
+                    took = self._took_this_one(seen, heightmap, record.pixel, xy)
+                if took:
                     report.success = True
                     report.ended = "grasped and placed in the drop zone"
                     self.log(f"  held the target: placed it in the drop zone after {report.actions} actions")
@@ -267,7 +276,7 @@ class TaskPlanner:
             if seen is None:
                 # Perception misses objects (a tooth under others, a renamed class): look at the
                 # target's last place; the heightmap check above ends the attempt if nothing is there.
-                self.log("  the side camera no longer sees the target: looking at its last place")
+                self.log("  perception no longer sees the target: looking at its last place")
                 continue
             pursued = seen.id
             if np.hypot(seen.center_xy[0] - xy[0], seen.center_xy[1] - xy[1]) > RECENTRE_M:
