@@ -211,8 +211,8 @@ class TaskPlanner:
             f"#{d.id} {d.class_name} ({d.center_xy[0]:+.3f}, {d.center_xy[1]:+.3f})" for d in detections))
         queue = self.order(detections, target_class, target_id)
         if not queue:
-            named = repr(target_class) if target_class is not None else f"#{target_id}" if target_id is not None else "object"
-            self.log(f"no {named} to grasp")
+            wanted = f"#{target_id}" if target_id is not None else "object"
+            self.log(f"no {wanted if target_class is None else repr(target_class)} to grasp")
             return []
         reports = []
         for _ in range(max_targets):
