@@ -22,6 +22,9 @@ from collections import Counter
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from stablegrasp.cli.record import seeds_type
+from stablegrasp.interfaces import CAMERA_VIEWS
+
 if TYPE_CHECKING:
     from stablegrasp.config import ObjectSetConfig
 
@@ -40,8 +43,8 @@ def asked_class(cfg: ObjectSetConfig, seed: int) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objects", default="teeth")
-    parser.add_argument("--view", choices=("side", "wrist"), default="side")
-    parser.add_argument("--seeds", default="1000-1029", help="FIRST-LAST, inclusive")
+    parser.add_argument("--view", choices=CAMERA_VIEWS, default="side")
+    parser.add_argument("--seeds", type=seeds_type, default="1000-1029", help="e.g. 1000-1029 or 1000,1004,1007-1009")
     parser.add_argument("--json", type=Path, required=True)
     args = parser.parse_args()
 
@@ -56,11 +59,10 @@ def main() -> None:
     from stablegrasp.world.sim import SimCell
 
     torch.set_num_threads(1)
-    first, last = (int(s) for s in args.seeds.split("-"))
     cfg = load_config(args.objects)
     agent = Agent.load(resolve_policy("pretrained", cfg.name, "ours"), cfg)
     grasps = []
-    for seed in range(first, last + 1):
+    for seed in args.seeds:
         scene = make_scene(cfg, seed, "clutter")
         truth = {o.id: o.model.class_name for o in scene.objects}
         cell = SimWorkcell(SimCell(cfg), scene, view=args.view)
@@ -91,7 +93,7 @@ def main() -> None:
             of = [g for g in grasps if (g["held"] == g["target"]) is same]
             summary[f"{reading}: held {'the target' if same else 'another'} class"] = {
                 "grasps": len(of), "counted_as_the_target_class": sum(g[reading] for g in of)}
-    write_json(args.json, {"objects": cfg.name, "view": args.view, "seeds": [first, last], "summary": summary,
+    write_json(args.json, {"objects": cfg.name, "view": args.view, "seeds": args.seeds, "summary": summary,
                            "grasps": grasps})
     print(json.dumps(summary))
 

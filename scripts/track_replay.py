@@ -4,9 +4,9 @@
     .venv/bin/python scripts/track_replay.py replay DIR --json FILE
 
 ``record`` runs the demo's task planner (perception from the demo's ``--view``, the shipped policy,
-the demo's first target) on each scene seed and writes, for every look, what perception found before tracking (class, centre,
-areas, shape distance; the classifier's crops in ``crops_SEED.npz``), where every simulated object
-was, the action executed since the last look (primitive, pose: x, y, z metres, yaw radians), and
+the demo's first target) on each scene seed and writes, for every look, what perception found before
+tracking (class, centre, areas, shape distance; the classifier's crops in ``crops_SEED.npz``), where
+every simulated object was, the action executed since the last look (primitive, pose: x, y, z metres, yaw radians), and
 whether a grasp had just taken an object away. Recording costs the demo's time (about a
 minute a teeth scene); a replay costs seconds, so a change to :class:`~stablegrasp.perception.tracking.Tracker`
 is measured on the same looks in seconds, not by rerunning the demo.
