@@ -6,10 +6,9 @@
 
 Runs ``stablegrasp evaluate --xu-cases``' episodes (the same perturbed trials, the same greedy loop)
 for the cases given by their index in Xu's order and classifies every grasp by the heightmap it was
-chosen on: ``fingers_on_tops`` when the heightmap under either open finger pad (FINGER_PAD_M from
-the grasp point along the closing axis, the highest cell within one pixel) stands above the height
-the grasp closes at, so the fingers land on the neighbours' tops before they get there; else
-``fingers_clear``. For each class it counts the grasp outcomes. ``--finger-mask`` leaves the
+chosen on: ``fingers_on_tops`` when the heightmap under either open finger pad stands above the
+height the grasp closes at (:func:`stablegrasp.geometry.fingers.pads_clear`), so the fingers land on
+the neighbours' tops before they get there; else ``fingers_clear``. For each class it counts the grasp outcomes. ``--finger-mask`` leaves the
 ``fingers_on_tops`` grasps out of the action space (where any grasp is left), the alternative to the
 push after a miss that was tried and not kept. ``--png`` draws the first decision of the first trial
 of each case: the heightmap, and the grasp Q maps (their maximum over rotations) with the chosen pixel.
@@ -21,9 +20,6 @@ import argparse
 import json
 from collections import Counter
 from pathlib import Path
-
-FINGER_PAD_M = 0.046  # the open 2F-85's pad centres from the TCP axis: 42.5 mm inner faces plus half a pad
-
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -38,31 +34,12 @@ def main() -> None:
     import numpy as np
     import torch
 
-    import cv2
-
     from stablegrasp.config import load_config
     from stablegrasp.evaluation.evaluate import CASE_TRIAL_SEEDS, case_jobs, load_agent, make_eval_env, run_episode, xu_case_files
-    from stablegrasp.geometry.heightmap import yaw_of_rotation
+    from stablegrasp.geometry.fingers import pads_clear
+    from stablegrasp.policy.selection import OCCUPIED_M
     from stablegrasp.primitive import Primitive
     from stablegrasp.storage import write_json
-
-    def pads_clear(heightmap, grid, rotations: int, depth_m: float) -> np.ndarray:
-        """(R, N, N): whether both open finger pads of the grasp at (k, row, col) land no higher than
-        where it closes (the highest cell within one pixel of each pad; off the map counts as clear)."""
-        n = heightmap.shape[0]
-        height = np.nan_to_num(heightmap, nan=0.0).astype(np.float32)
-        top = cv2.dilate(height, np.ones((3, 3), np.uint8))
-        rows, cols = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-        x, y = (np.asarray(v, float) for v in grid.pixel_to_world(rows, cols))
-        yaws = np.asarray(yaw_of_rotation(np.arange(rotations), rotations), float)[:, None, None]
-        closes_at = np.maximum(height - depth_m, 0.0)[None]
-        clear = np.ones((rotations, n, n), bool)
-        for side in (-1.0, 1.0):
-            r, c = (np.rint(np.asarray(v, float)).astype(int)
-                    for v in grid.world_to_pixel(x + side * FINGER_PAD_M * np.cos(yaws), y + side * FINGER_PAD_M * np.sin(yaws)))
-            inside = (r >= 0) & (r < n) & (c >= 0) & (c < n)
-            clear &= np.where(inside, top[r.clip(0, n - 1), c.clip(0, n - 1)], 0.0) <= closes_at
-        return clear
 
     torch.set_num_threads(1)
     cfg = load_config("blocks")
@@ -84,7 +61,7 @@ def main() -> None:
             rotations, n = cfg.learning.rotations, cfg.heightmap.pixels
             mask = fixtures()
             mask = np.ones((2, rotations, n, n), bool) if mask is None else mask.copy()
-            clear = pads_clear(last["heightmap"], env.grid, rotations, cfg.primitive.grasp_depth_m)
+            clear = pads_clear(last["heightmap"], cfg.heightmap.resolution_m, rotations, cfg.primitive.grasp_depth_m, OCCUPIED_M)
             if (mask[Primitive.GRASP] & clear).any():
                 mask[Primitive.GRASP] &= clear
             return mask
@@ -109,7 +86,8 @@ def main() -> None:
             self.kind = None
             if d.primitive != Primitive.GRASP:
                 return
-            clear = pads_clear(heightmap, env.grid, agent.rotations, cfg.primitive.grasp_depth_m)[d.rotation, d.row, d.col]
+            clear = pads_clear(heightmap, cfg.heightmap.resolution_m, agent.rotations, cfg.primitive.grasp_depth_m,
+                               OCCUPIED_M)[d.rotation, d.row, d.col]
             self.kind = "fingers_clear" if clear else "fingers_on_tops"
 
         def after(self, info) -> None:

@@ -61,7 +61,10 @@ def test_set_changes_one_setting_and_is_validated():
     assert cfg.entropy.threshold == 0.5 and cfg.primitive.push_height_m == 0.003
     assert cfg.heightmap == load_config("teeth").heightmap
     for override, message in (("entropy.thresold=1", "unknown setting 'thresold'"), ("heightmap.size_m=-1", "> 0"),
-                              ("nothing", "section.key=value"), ("action_budget.x=1", "not a section")):
+                              ("nothing", "section.key=value"), ("action_budget.x=1", "not a section"),
+                              ("scene.layout=grid", "one of packed, bin, clutter, rows"),
+                              ("scene.layout=rows", "on a table; teeth's lie in a bin"),
+                              ("entropy.finger_check=maybe", "finger_check must be bool")):
         with pytest.raises(UserError, match=message):
             load_config("teeth", [override])
 

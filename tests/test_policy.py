@@ -74,6 +74,27 @@ def test_the_gate_pushes_when_the_mask_leaves_nothing_to_grasp():
     assert (d.primitive, d.rotation, d.row, d.col) == (Primitive.GRASP, 3, 20, 20)
 
 
+def test_the_finger_check_pushes_where_the_target_is_boxed_in():
+    from stablegrasp.policy.selection import FingerCheck
+
+    push_q, grasp_q = maps()
+    checked = rule(fingers=FingerCheck(resolution_m=0.003, rotations=R, grasp_depth_m=0.02))
+    hm = np.zeros((N, N), np.float32)
+    hm[12:29, 12:29] = 0.05  # a lone 50 mm cube at the centre: the open fingers (46 mm out) reach the floor
+    assert select(push_q, grasp_q, hm, 0.5, checked).primitive == Primitive.GRASP
+    hm[12:29, 12:] = 0.05  # the end of a row: across it the fingers still reach the floor
+    assert select(push_q, grasp_q, hm, 0.5, checked).primitive == Primitive.GRASP
+    hm[:, :] = 0.05  # packed all round at one height: every grasp's pads land on the neighbours' tops
+    hm[:, 21] = 0.049  # with a seam
+    assert select(push_q, grasp_q, hm, 0.5, checked).primitive == Primitive.PUSH
+    assert select(push_q, grasp_q, hm, 0.5, rule()).primitive == Primitive.GRASP  # the paper's gate grasps
+    hm[:, 4:7] = hm[:, 34:37] = 0.0  # gaps where the pads come down, 46 mm either side: they get in
+    assert select(push_q, grasp_q, hm, 0.5, checked).primitive == Primitive.GRASP
+    hm[:, :] = 0.0015  # bare table a little above 0, as a camera reads it
+    hm[15:25, 18:23] = 0.015  # a part shorter than the grasp depth: the fingers close at the surface
+    assert select(push_q, grasp_q, hm, 0.5, checked).primitive == Primitive.GRASP
+
+
 def test_without_gate_the_larger_maximum_chooses():
     push_q, grasp_q = maps()
     push_q[4, 1, 2] = 3.0
@@ -200,6 +221,39 @@ def test_evaluation_can_switch_the_prior_and_the_threshold_of_trained_weights(tm
     assert np.array_equal(switched.q_maps(hm)[1], as_trained.q_maps(hm)[1])  # the networks as trained
     with pytest.raises(UserError, match="vpg's, whose rule has no action prior"):
         load_agent(tmp_path / "vpg.pt", cfg, action_prior=True)
+
+
+def test_the_finger_check_rides_in_the_weights_and_pushes_instead_of_a_grasp_onto_tops(tmp_path):
+    from stablegrasp.evaluation.evaluate import load_agent
+
+    cfg = load_config("blocks")  # the set that gates with the check
+    assert cfg.entropy.finger_check and not load_config("teeth").entropy.finger_check
+    Agent(cfg, Method("ours")).save(tmp_path / "checked.pt")
+    Agent(cfg, Method("ours", entropy_gate=False)).save(tmp_path / "no-gate.pt")
+    plain = load_config("blocks", ["entropy.finger_check=false"])
+    agent = load_agent(tmp_path / "checked.pt", plain)  # trained with it: acts with it
+    assert agent.rule.fingers is not None and load_agent(tmp_path / "checked.pt", plain, finger_check=False).rule.fingers is None
+    assert Agent(plain).rule.fingers is None and Agent(cfg, Method("vpg")).rule.fingers is None
+    shipped = load_agent(resolve_policy("pretrained", "blocks", "ours"), cfg)  # trained before the check
+    assert shipped.rule.entropy_gate and shipped.rule.fingers is None
+    with pytest.raises(UserError, match="without the entropy gate"):
+        load_agent(tmp_path / "no-gate.pt", plain, finger_check=True)
+
+    n = cfg.heightmap.pixels
+    hm = np.zeros((n, n), np.float32)
+    hm[34:47, 34:47] = 0.05  # the target, a 39 mm cube at the centre
+    hm[34:47, 55:62] = 0.05  # a block beside it along x: a grasp closing along x lands a pad on it
+    grasp_q = np.zeros((cfg.learning.rotations, n, n), np.float32)
+    push_q = np.zeros_like(grasp_q)
+    agent.q_maps = lambda heightmap, push=True, grasp=True: (push_q if push else None, grasp_q if grasp else None)
+    quarter = cfg.learning.rotations // 4  # closing along y: both pads on the floor
+    grasp_q[quarter, 40, 40] = 1.0
+    assert agent.act(hm).decision.primitive == Primitive.GRASP
+    grasp_q[0, 40, 41] = 2.0  # the network prefers closing along x, onto the neighbour's top
+    assert agent.act(hm).decision.primitive == Primitive.PUSH
+    assert agent.act(hm, primitive=Primitive.GRASP).decision.primitive == Primitive.GRASP  # a caller's choice stands
+    agent.set_rule(finger_check=False)
+    assert agent.act(hm).decision.primitive == Primitive.GRASP
 
 
 def test_replicate_padding_gives_the_canvas_edge_no_features_of_its_own():

@@ -55,6 +55,26 @@ def test_packed_suspension_scene_is_tight_and_settles_in_place():
     assert rest_movement(scene, seconds=1.0).max() < 0.03
 
 
+def test_rows_stand_blocks_edge_to_edge_at_one_height():
+    import shapely
+    from scipy.spatial.transform import Rotation
+
+    from stablegrasp.world.objects.rest import rest_movement
+
+    cfg = load_config("blocks", ["scene.layout=rows"])
+    scene = scenes.make_scene(cfg, 4)
+    assert object_contacts(scene) == 0
+    outlines = []
+    for p in scene.objects:
+        points = Rotation.from_quat(p.quaternion, scalar_first=True).apply(
+            np.concatenate([c.vertices for c in p.model.collision])) + p.position
+        assert abs(np.ptp(points[:, 2]) - scenes.ROW_HEIGHT_M) < 0.004  # each on its 50 mm face
+        outlines.append(shapely.MultiPoint(points[:, :2]).convex_hull)
+    gaps = np.array([[a.distance(b) for b in outlines] for a in outlines]) + np.eye(len(outlines))
+    assert (gaps.min(axis=1) <= scenes.ROW_GAP_M[1] + 1e-4).all()  # every block beside another
+    assert rest_movement(scene, seconds=1.0).max() < 0.01  # standing, they stay where they were set
+
+
 def test_teeth_are_poured_onto_each_other():
     scene = scenes.make_scene(load_config("teeth"), 5)
     assert len(scene.objects) >= 20

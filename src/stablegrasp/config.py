@@ -60,6 +60,9 @@ class EntropyConfig:
     bins: int = 32
     max_height_m: float = 0.10  # upper edge of the last bin; heights above fall into it
     threshold: float = 0.5  # nats; push when H(heightmap) > threshold
+    # The gate also pushes where no grasp on the target leaves the open fingers clear of its neighbours
+    # (policy.selection.boxed_in): blocks packed at one height, which the entropy reads as uncluttered.
+    finger_check: bool = False
 
     def validate(self) -> None:
         _positive(self, "bins", "max_height_m")
@@ -107,19 +110,22 @@ class CameraConfig:
             raise UserError(f"camera.width and camera.height must be at most {MAX_CAMERA_PIXELS} pixels")
 
 
+LAYOUTS = ("packed", "bin", "clutter", "rows")
+
+
 @dataclass(frozen=True)
 class SceneConfig:
     """How a scene of this set is laid out around its target."""
 
-    layout: str = "packed"  # packed | bin | clutter
+    layout: str = "packed"  # packed | bin | clutter | rows
     min_objects: int = 7
     max_objects: int = 7
     spread_m: float = 0.08  # radius around the target within which neighbours are placed
     settle_s: float = 1.0  # simulated time to let a dropped scene come to rest
 
     def validate(self) -> None:
-        if self.layout not in ("packed", "bin", "clutter"):
-            raise UserError(f"scene.layout must be packed, bin or clutter, not {self.layout!r}")
+        if self.layout not in LAYOUTS:
+            raise UserError(f"scene.layout must be one of {', '.join(LAYOUTS)}, not {self.layout!r}")
         _positive(self, "min_objects", "max_objects", "spread_m")
         if self.min_objects > self.max_objects:
             raise UserError("scene.min_objects must be <= scene.max_objects")
@@ -223,6 +229,8 @@ class ObjectSetConfig:
         _positive(self, "action_budget")
         if self.surface not in ("table", "bin"):
             raise UserError(f"surface must be table or bin, not {self.surface!r}")
+        if self.scene.layout == "rows" and self.surface != "table":
+            raise UserError(f"scene.layout=rows stands parts edge to edge on a table; {self.name}'s lie in a bin")
         for f in fields(self):
             value = getattr(self, f.name)
             if dataclasses.is_dataclass(value):

@@ -2,7 +2,7 @@
 
     stablegrasp evaluate --objects SET --policy {pretrained,RUN_DIR,FILE} [--method {ours,vpg}]
                          [--episodes N] [--seed S] [--depth-noise l515] [--entropy-threshold NATS]
-                         [--action-prior {on,off}] [--cases FILE ... --mesh-dir DIR --goals FILE | --xu-cases] [--trials T]
+                         [--action-prior {on,off}] [--finger-check {on,off}] [--cases FILE ... --mesh-dir DIR --goals FILE | --xu-cases] [--trials T]
                          [--json FILE]
                          [--workers N [--ray-address HOST:PORT]]
 
@@ -16,7 +16,9 @@ degrees (:func:`stablegrasp.world.scenes.perturb_case`), and the JSON holds each
 gate is a rule, not learnt); study it on development seeds (``--seed 800000``), never on the
 evaluation seeds a result is reported on. ``--action-prior on|off`` selects with ours' action prior
 switched on or off whatever the weights trained with, which parts the prior's effect on selection
-from its effect on what the networks learnt (ours' weights only).
+from its effect on what the networks learnt (ours' weights only). ``--finger-check on|off`` gates with
+or without the check that the open fingers can reach the target (``entropy.finger_check``), whatever
+the weights trained with (weights with the gate only).
 
 ``--workers N`` splits the episodes (seeds or cases) across N Ray actors of one CPU each, each with
 its own env and CPU copy of the policy; the JSON is the serial run's (``--workers 0``, the default,
@@ -51,6 +53,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="gate threshold instead of the weights' own (methods with the gate only)")
     p.add_argument("--action-prior", choices=("on", "off"),
                    help="select with the action prior on or off instead of as trained (ours' weights only)")
+    p.add_argument("--finger-check", choices=("on", "off"),
+                   help="gate with the finger check on or off instead of as trained (weights with the gate only)")
     p.add_argument("--cases", type=Path, nargs="+", help="VPG test-case files (blocks)")
     p.add_argument("--mesh-dir", type=Path, help="folder of the case files' meshes (default: the shipped VPG blocks)")
     p.add_argument("--goals", type=Path, help="goals.json naming each case's target (default: the shipped one)")
@@ -94,10 +98,11 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(2)
     weights = resolve_policy(args.policy, cfg.name, args.method)
     # Absolute: a Ray worker may run in another directory.
-    prior = None if args.action_prior is None else args.action_prior == "on"
-    setup = EvalSetup(cfg, weights.resolve(), args.entropy_threshold, args.depth_noise, action_prior=prior)
-    # refuses a bad threshold or prior before any work
-    agent = load_agent(setup.weights, cfg, args.entropy_threshold, prior)
+    prior, fingers = (None if v is None else v == "on" for v in (args.action_prior, args.finger_check))
+    setup = EvalSetup(cfg, weights.resolve(), args.entropy_threshold, args.depth_noise, action_prior=prior,
+                      finger_check=fingers)
+    # refuses a bad threshold, prior or finger check before any work
+    agent = load_agent(setup.weights, cfg, args.entropy_threshold, prior, fingers)
     cases = xu_case_files() if args.xu_cases else args.cases
     if cases:
         jobs = case_jobs(cases, args.mesh_dir, args.goals, args.trials)
@@ -112,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
     records = run_jobs(setup, agent, jobs, args.workers, args.ray_address, progress=not args.quiet)
     result = report(cfg, agent, records, case_jobs_run=jobs if cases else None, policy=str(weights),
                     depth_noise=args.depth_noise, entropy_threshold_override=args.entropy_threshold,
-                    action_prior_override=args.action_prior, **where)
+                    action_prior_override=args.action_prior, finger_check_override=args.finger_check, **where)
     if cases:
         print(case_table(result["per_case"]))
     print_summary(result)

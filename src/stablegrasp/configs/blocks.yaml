@@ -6,5 +6,9 @@ surface: table
 heightmap: {size_m: 0.24, resolution_m: 0.003}
 camera: {width: 320, height: 240}
 # threshold: `stablegrasp calibrate-entropy --objects blocks --scenes 20` (alone 0.12-0.51, clutter 1.26-1.88 nats)
-entropy: {bins: 32, max_height_m: 0.10, threshold: 1.261}  # just below the least cluttered scene
+# finger_check (0.8.14): the gate also pushes where the open fingers cannot reach the target (blocks packed
+# at one height, whose entropy is below the threshold). Chosen on development scenes in rows and in clutter
+# (seeds 800000-800099, `--set scene.layout=rows`): with weights trained without it 79.7% / 70.8% of the rows
+# grasps held the target against 49.8% / 45.4% (seeds 0 / 1), clutter level (docs/diagnosis.md, "0.8.14").
+entropy: {bins: 32, max_height_m: 0.10, threshold: 1.261, finger_check: true}  # threshold: just below the least cluttered scene
 scene: {layout: clutter, min_objects: 8, max_objects: 10, spread_m: 0.10}

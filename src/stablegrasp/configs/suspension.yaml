@@ -8,7 +8,9 @@ heightmap: {size_m: 0.20, resolution_m: 0.0025}
 # 2.5 mm heightmap cells need 2 mm camera pixels: 320x240 at 0.45 m
 camera: {width: 320, height: 240}
 # threshold: `stablegrasp calibrate-entropy --objects suspension --scenes 20` (alone 0.06-0.38, clutter 0.70-1.44 nats)
-entropy: {bins: 32, max_height_m: 0.10, threshold: 0.698}  # just below the least cluttered scene
+# finger_check (0.8.14, see blocks.yaml): chosen on development scenes (seeds 800000-800099) with weights trained
+# without it: 95.1% / 87.0% of the grasps held the target against 89.1% / 84.7% (seeds 0 / 1).
+entropy: {bins: 32, max_height_m: 0.10, threshold: 0.698, finger_check: true}  # threshold: just below the least cluttered scene
 scene: {layout: packed, min_objects: 7, max_objects: 7, spread_m: 0.07}
 # grasp_depth_m: a spring (40 mm) is held best with the fingertips 25-35 mm below its top, a 15 mm shaft
 # with them on the table; push_height_m: 5 mm clears the cap's 3 mm flange and stays below a shaft's axis

@@ -55,10 +55,10 @@ def make_eval_env(cfg: ObjectSetConfig, agent: Agent, depth_noise: str | None = 
 
 
 def load_agent(weights: Path, cfg: ObjectSetConfig, entropy_threshold: float | None = None,
-               action_prior: bool | None = None) -> Agent:
+               action_prior: bool | None = None, finger_check: bool | None = None) -> Agent:
     """The policy of a weights file, gated at ``entropy_threshold`` nats instead of the file's own
-    threshold, and selecting with the action prior on or off (``action_prior``) instead of as trained,
-    when given. A UserError for a threshold on weights without the gate or not finite and >= 0, and
+    threshold, and selecting with the action prior or the gate's finger check on or off
+    (``action_prior``, ``finger_check``) instead of as trained, when given. A UserError for a threshold on weights without the gate or not finite and >= 0, and
     for a prior on VPG's weights (its rule, the larger maximum of two plain Q maps, has none)."""
     agent = Agent.load(weights, cfg)
     if entropy_threshold is not None:
@@ -68,7 +68,9 @@ def load_agent(weights: Path, cfg: ObjectSetConfig, entropy_threshold: float | N
             raise UserError(f"--entropy-threshold must be a finite number >= 0, not {entropy_threshold}")
     if action_prior is not None and agent.method.name != "ours":
         raise UserError(f"--action-prior: {weights} are {agent.method.name}'s, whose rule has no action prior")
-    agent.set_rule(threshold=entropy_threshold, action_prior=action_prior)
+    if finger_check is not None and not agent.rule.entropy_gate:
+        raise UserError(f"--finger-check: {weights} chooses its primitive without the entropy gate, whose check it is")
+    agent.set_rule(threshold=entropy_threshold, action_prior=action_prior, finger_check=finger_check)
     return agent
 
 
@@ -85,9 +87,10 @@ class EvalSetup:
     depth_noise: str | None = None  # l515, d435 or None
     make_env: EnvFactory | None = None  # a module-level function, which a worker can import
     action_prior: bool | None = None  # None: as the weights were trained
+    finger_check: bool | None = None  # None: as the weights were trained
 
     def build(self) -> tuple[GraspEnv, Agent]:
-        agent = load_agent(self.weights, self.cfg, self.entropy_threshold, self.action_prior)
+        agent = load_agent(self.weights, self.cfg, self.entropy_threshold, self.action_prior, self.finger_check)
         return make_eval_env(self.cfg, agent, self.depth_noise, self.make_env), agent
 
 

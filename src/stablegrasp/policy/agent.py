@@ -36,10 +36,12 @@ from stablegrasp.policy.network import QNetworks
 from stablegrasp.policy.selection import (
     Check,
     Decision,
+    FingerCheck,
     SelectionRule,
     best_accepted,
     best_pixel,
     choose_primitive,
+    fingers_clear,
     gated_primitive,
     occupied_cells,
 )
@@ -75,6 +77,7 @@ class Agent:
         *,
         threshold: float | None = None,
         prior_height_unit_m: float | None = None,
+        finger_check: bool | None = None,
         centre_channel: str = "proximity",
         padding: str = "replicate",
         seed: int = 0,
@@ -86,18 +89,28 @@ class Agent:
             cfg.entropy.threshold if threshold is None else threshold,
             cfg.entropy.max_height_m,
             prior_height_unit_m=cfg.learning.prior_height_unit_m if prior_height_unit_m is None else prior_height_unit_m,
+            fingers=self._fingers(cfg.entropy.finger_check if finger_check is None else finger_check),
         )
         self.nets = QNetworks(cfg.heightmap.pixels, cfg.learning.rotations, cfg.entropy.max_height_m, NETWORK_WIDTH,
                               centre_channel, padding)
         self.rng = np.random.default_rng(seed)
 
-    def set_rule(self, *, threshold: float | None = None, action_prior: bool | None = None) -> None:
-        """Select with another gate threshold (nats) or with the action prior switched on or off: the
-        rule is not learnt, so the networks stay as trained. None keeps that part as it is."""
+    def _fingers(self, on: bool) -> FingerCheck | None:
+        """The gate's finger check for this set's grasps, or None (off)."""
+        cfg = self.cfg
+        return FingerCheck(cfg.heightmap.resolution_m, cfg.learning.rotations, cfg.primitive.grasp_depth_m) if on else None
+
+    def set_rule(self, *, threshold: float | None = None, action_prior: bool | None = None,
+                 finger_check: bool | None = None) -> None:
+        """Select with another gate threshold (nats), or with the action prior or the gate's finger
+        check switched on or off: the rule is not learnt, so the networks stay as trained. None keeps
+        that part as it is."""
         if threshold is not None:
             self.rule = dataclasses.replace(self.rule, threshold=float(threshold))
         if action_prior is not None:
             self.rule = dataclasses.replace(self.rule, action_prior=bool(action_prior))
+        if finger_check is not None:
+            self.rule = dataclasses.replace(self.rule, fingers=self._fingers(finger_check))
 
     @property
     def rotations(self) -> int:
@@ -133,11 +146,13 @@ class Agent:
             decided = gated_primitive(entropy, self.rule, heightmap, feasible)
         push_q, grasp_q = self.q_maps(heightmap, push=decided != Primitive.GRASP, grasp=decided != Primitive.PUSH)
         chosen = decided if decided is not None else choose_primitive(push_q, grasp_q, heightmap, entropy, self.rule, feasible)
-        refused_ahead: list[str] = []
-        if check is None:
-            greedy = best_pixel(chosen, push_q, grasp_q, heightmap, self.rule, excluded, feasible)
-        else:
-            greedy, refused_ahead = best_accepted(chosen, push_q, grasp_q, heightmap, self.rule, check, excluded, feasible)
+        greedy, refused_ahead = self._greedy(chosen, push_q, grasp_q, heightmap, excluded, feasible, check)
+        if (primitive is None and self.rule.entropy_gate and self.rule.fingers is not None
+                and chosen == Primitive.GRASP and not fingers_clear(greedy, heightmap, self.rule.fingers)):
+            # The gate's finger check on the grasp it would make (selection.gated_primitive).
+            chosen = decided = Primitive.PUSH
+            push_q, _ = self.q_maps(heightmap, grasp=False)
+            greedy, refused_ahead = self._greedy(chosen, push_q, grasp_q, heightmap, excluded, feasible, check)
         if epsilon <= 0 or self.rng.random() >= epsilon:
             return Action(greedy, greedy, entropy, explored=False, refused_ahead=tuple(refused_ahead))
         # VPG's exploration draws the primitive at random where nothing decided it (both Q maps were computed).
@@ -149,6 +164,14 @@ class Agent:
         q_maps = push_q if explored == Primitive.PUSH else grasp_q
         assert q_maps is not None  # the primitive explored is one whose Q maps were computed
         return Action(Decision(explored, k, row, col, float(q_maps[k, row, col])), greedy, entropy, explored=True)
+
+    def _greedy(self, chosen: Primitive, push_q: np.ndarray | None, grasp_q: np.ndarray | None, heightmap: np.ndarray,
+                excluded: Sequence[Decision], feasible: np.ndarray | None, check: Check | None
+                ) -> tuple[Decision, list[str]]:
+        """The greedy action of ``chosen``, and why the cell refused better ones (asked with ``check``)."""
+        if check is None:
+            return best_pixel(chosen, push_q, grasp_q, heightmap, self.rule, excluded, feasible), []
+        return best_accepted(chosen, push_q, grasp_q, heightmap, self.rule, check, excluded, feasible)
 
     def _random_action(self, primitive: Primitive, heightmap: np.ndarray, feasible: np.ndarray | None) -> tuple[int, int, int]:
         """A uniformly random (k, row, col) of the primitive: feasible, and occupied for a grasp with the
@@ -174,6 +197,7 @@ class Agent:
             "entropy_gate": self.rule.entropy_gate,
             "action_prior": self.rule.action_prior,
             "entropy_threshold": self.rule.threshold,
+            "finger_check": self.rule.fingers is not None,
             "rotations": self.rotations,
             "pixels": self.cfg.heightmap.pixels,
             "max_height_m": self.cfg.entropy.max_height_m,
@@ -206,6 +230,7 @@ class Agent:
             threshold=data["entropy_threshold"],
             # Files from before the setting divided the prior's heights by max_height_m.
             prior_height_unit_m=data.get("prior_height_unit_m", data["max_height_m"]),
+            finger_check=data.get("finger_check", False),  # files before 0.8.14 gated without it
             centre_channel=data.get("centre_channel", "radius"),
             padding=data.get("padding", "zeros"),  # files of 0.4.0 padded with zeros
             seed=seed,

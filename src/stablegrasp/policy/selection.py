@@ -59,10 +59,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stablegrasp.geometry.fingers import pads_clear
 from stablegrasp.method import Method
 from stablegrasp.primitive import Primitive
 
 OCCUPIED_M = 0.002  # metres: AP's "s > 0" (see the module docstring)
+TARGET_CORE_M = 0.010  # the finger check looks at the occupied cells this near the map's centre (the target's)
 EXCLUDE_RADIUS_PX = 1  # an excluded action also rules out its 8 neighbouring pixels
 # Actions the cell is asked about for one decision before the best goes ahead unchecked: a bound on
 # time, about 0.1 s of workspace-box refusals (0.15 ms each), 4 s of IK refusals (8-9 ms each), 13 s of
@@ -74,21 +76,33 @@ Check = Callable[["Decision"], str | None]
 
 
 @dataclass(frozen=True)
+class FingerCheck:
+    """What the gate's finger check (``entropy.finger_check``, :func:`boxed_in`) needs of the grasp."""
+
+    resolution_m: float  # of a heightmap cell
+    rotations: int
+    grasp_depth_m: float
+
+
+@dataclass(frozen=True)
 class SelectionRule:
     entropy_gate: bool
     action_prior: bool
     threshold: float  # nats; push when H > threshold (used only with the gate)
     max_height_m: float  # heights are clipped to this for the prior (see the module docstring)
     prior_height_unit_m: float = 1.0  # and then divided by this
+    fingers: FingerCheck | None = None  # with the gate: its finger check (gated_primitive), else None
 
     @classmethod
     def for_method(
         cls, method: Method, threshold: float, max_height_m: float, *, prior_height_unit_m: float = 1.0,
+        fingers: FingerCheck | None = None,
     ) -> "SelectionRule":
         """The rule of ``ours`` (with its ablation switches) or of ``vpg`` (neither gate nor prior)."""
         if method.name == "vpg":
             return cls(False, False, threshold, max_height_m, prior_height_unit_m)
-        return cls(method.entropy_gate, method.action_prior, threshold, max_height_m, prior_height_unit_m)
+        return cls(method.entropy_gate, method.action_prior, threshold, max_height_m, prior_height_unit_m,
+                   fingers if method.entropy_gate else None)
 
 
 @dataclass(frozen=True)
@@ -137,15 +151,44 @@ def nothing_to_grasp(heightmap: np.ndarray, feasible: np.ndarray | None) -> bool
     return not (occupied_cells(heightmap)[None] & feasible[Primitive.GRASP]).any()
 
 
+def boxed_in(heightmap: np.ndarray, fingers: FingerCheck) -> bool:
+    """Whether no grasp on the target leaves both open finger pads clear (:func:`pads_clear`) at any
+    rotation. The target is the occupied cells within TARGET_CORE_M of the map's centre, where the state
+    centres it; with none occupied there is nothing to judge (False)."""
+    n = heightmap.shape[0]
+    offsets = (np.arange(n) + 0.5 - n / 2.0) * fingers.resolution_m
+    core = (offsets[:, None] ** 2 + offsets[None, :] ** 2 <= TARGET_CORE_M ** 2) & occupied_cells(heightmap)
+    if not core.any():
+        return False
+    clear = pads_clear(heightmap, fingers.resolution_m, fingers.rotations, fingers.grasp_depth_m, OCCUPIED_M)
+    return not clear[:, core].any()
+
+
+def fingers_clear(decision: Decision, heightmap: np.ndarray, fingers: FingerCheck) -> bool:
+    """Whether the grasp ``decision`` lowers both open finger pads clear of what stands beside it."""
+    clear = pads_clear(heightmap, fingers.resolution_m, fingers.rotations, fingers.grasp_depth_m, OCCUPIED_M)
+    return bool(clear[decision.rotation, decision.row, decision.col])
+
+
 def gated_primitive(entropy: float, rule: SelectionRule, heightmap: np.ndarray,
                     feasible: np.ndarray | None = None) -> Primitive:
-    """The entropy gate (eq. 1): push when H > threshold, else grasp -- unless nothing is left to grasp.
+    """The entropy gate (eq. 1): push when H > threshold, else grasp -- unless nothing is left to grasp,
+    or, with the finger check, the target is boxed in.
 
     The paper's gate reads the entropy alone, which knows nothing of fixtures. Beside a bin wall the mask
     can rule out every grasp on an occupied cell; the argmax then lies on empty floor, and grasping
     there cannot hold anything (0.5.0 on teeth: 69 of 195 evaluation grasps, all wasted, in 7 of 50
-    episodes; docs/diagnosis.md). Such a state pushes instead, which can move the target off the wall."""
+    episodes; docs/diagnosis.md). Such a state pushes instead, which can move the target off the wall.
+
+    Nor does the entropy know how close the neighbours stand. Blocks packed side by side at one height
+    are a plateau of few heights, below the threshold, where the open fingers come down on the
+    neighbours' tops and close on nothing (Xu et al.'s hard cases; docs/diagnosis.md, 0.8.14). With
+    ``rule.fingers`` (``entropy.finger_check``) the gate pushes where no grasp on the target leaves the
+    fingers clear (:func:`boxed_in`), and the agent pushes where the greedy grasp would not
+    (:func:`fingers_clear`, ``Agent.act``: that needs the grasp Q maps, which this rule does not see)."""
     if entropy > rule.threshold or nothing_to_grasp(heightmap, feasible):
+        return Primitive.PUSH
+    if rule.fingers is not None and boxed_in(heightmap, rule.fingers):
         return Primitive.PUSH
     return Primitive.GRASP
 

@@ -9,7 +9,11 @@ nothing starts interpenetrating; the cell then drops it and lets it settle (``Sc
 - ``clutter`` (ycb, blocks): neighbours at random within ``spread_m`` of the target, on the table
   where there is room, else on top of others;
 - ``bin`` (teeth): teeth poured around the bin's centre (normal, sigma ``spread_m / 3``) in random
-  orientations, stacking where they fall onto each other.
+  orientations, stacking where they fall onto each other;
+- ``rows`` (blocks' development scenes for Xu et al.'s hard cases): every block stood on its face
+  nearest ``ROW_HEIGHT_M`` tall, squared to one yaw, and set edge to edge with the blocks already
+  placed (a millimetre or two apart), nearest the target first: a plateau of one height with seams,
+  as in Xu's cases, drawn afresh from each seed.
 
 Phase ``alone`` is the target by itself near the centre (training phase 1).
 """
@@ -43,6 +47,9 @@ TARGET_RADIUS_M = 0.02  # the target's centre lies within this of the work surfa
 GAP_M = 0.003  # clearance between footprints, and drop height above what lies below
 BIN_MARGIN_M = 0.012  # teeth start at least this far inside the bin's walls (about half a tooth)
 CANDIDATES = 200  # positions tried per object
+ROW_HEIGHT_M = 0.05  # the height every block of a ``rows`` scene stands to (each of VPG's blocks has such a face)
+ROW_GAP_M = (0.0005, 0.002)  # the range of the gaps between neighbours in a row
+ROW_NEAREST = 4  # a row's next block goes to one of the this many free places nearest the target
 # How each set's parts are turned before the random yaw: as built (suspension parts and YCB scans are
 # built resting), onto a stable face drawn by its probability (VPG's block frames are not resting
 # poses), or uniformly at random (teeth tumbling into a bin).
@@ -94,6 +101,8 @@ def make_scene(cfg: ObjectSetConfig, seed: int, phase: str = "clutter", mesh_dir
         models = [dataclasses.replace(m, rgba=(*VPG_COLOURS[colours[i % len(colours)]], 1.0)) for i, m in enumerate(models)]
 
     floor = cell.surface_z(cfg)  # the table top, or the bin's floor
+    if cfg.scene.layout == "rows" and phase == "clutter":
+        return _rows_scene(cfg, models, floor, seed, rng)
     placed: list[_Footprint] = []
     placements: list[Placement] = []
     for i, model in enumerate(models):
@@ -221,6 +230,67 @@ def _stable_poses(model: ObjectModel) -> tuple[np.ndarray, np.ndarray]:
     """trimesh's resting poses of the model's hull and their probabilities (0.1 s a block)."""
     parts = concatenate([trimesh.Trimesh(p.vertices, p.faces) for p in model.collision])
     return trimesh.poses.compute_stable_poses(parts.convex_hull, center_mass=parts.center_mass)
+
+
+def _rows_scene(cfg: ObjectSetConfig, models: list[ObjectModel], floor: float, seed: int,
+                rng: np.random.Generator) -> Scene:
+    """The ``rows`` layout: laid out square to the world axes, then turned as one by a random yaw about
+    the target's centre."""
+    frame = Rotation.from_euler("z", rng.uniform(0, 2 * np.pi))
+    r, a = TARGET_RADIUS_M * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
+    target_xy = np.array([r * np.cos(a), r * np.sin(a)])
+    placed: list[_Footprint] = []
+    placements: list[Placement] = []
+    for i, model in enumerate(models):
+        rotation = _squared_on_face(model, ROW_HEIGHT_M, rng)
+        shape = _Footprint.of(model, rotation)
+        xy = np.zeros(2) if i == 0 else _beside(shape, placed, rng)
+        z = floor + GAP_M - shape.zmin
+        placed.append(shape.moved(xy, z))
+        world_xy = target_xy + frame.apply(np.append(xy, 0.0))[:2]
+        placements.append(Placement(i, model, np.array([*world_xy, z]), (frame * rotation).as_quat(scalar_first=True)))
+    return Scene(cfg.name, tuple(placements), target_id=0, seed=seed, settle=True, meta={"phase": "clutter", "layout": "rows"})
+
+
+def _squared_on_face(model: ObjectModel, height_m: float, rng: np.random.Generator) -> Rotation:
+    """The model resting on the stable face that makes it nearest ``height_m`` tall, its outline's
+    minimum rectangle turned square to the axes, then by a random multiple of 90 degrees."""
+    transforms, _ = _stable_poses(model)
+    points = np.concatenate([p.vertices for p in model.collision])
+    heights = [np.ptp(points @ t[:3, :3].T[:, 2]) for t in transforms]
+    face = Rotation.from_matrix(transforms[int(np.argmin(np.abs(np.array(heights) - height_m)))][:3, :3])
+    outline = shapely.MultiPoint(face.apply(points)[:, :2]).minimum_rotated_rectangle
+    corners = shapely.get_coordinates(outline)
+    edge = corners[1] - corners[0]
+    square = Rotation.from_euler("z", -np.arctan2(edge[1], edge[0]) + rng.integers(4) * np.pi / 2)
+    return square * face
+
+
+def _beside(shape: _Footprint, placed: list[_Footprint], rng: np.random.Generator) -> np.ndarray:
+    """Where (layout xy, the target at the origin) ``shape`` goes edge to edge with a placed outline,
+    beside it along x or y, its edges or centre lined up with that outline's, overlapping none."""
+    own = np.array(shape.polygon.bounds)  # (minx, miny, maxx, maxy) about the shape's origin
+    places: list[np.ndarray] = []
+    for other in placed:
+        box = np.array(other.polygon.bounds)
+        for axis in (0, 1):
+            across = 1 - axis
+            lined_up = (box[across] - own[across], box[across + 2] - own[across + 2],
+                        (box[across] + box[across + 2] - own[across] - own[across + 2]) / 2)
+            for side in (-1, 1):
+                gap = rng.uniform(*ROW_GAP_M)
+                along = box[axis + 2] + gap - own[axis] if side > 0 else box[axis] - gap - own[axis + 2]
+                for offset in lined_up:
+                    xy = np.empty(2)
+                    xy[axis], xy[across] = along, offset
+                    places.append(xy)
+    candidates = np.array(places)
+    # One outline per candidate (shapely's vectorised form: an array of polygons).
+    moved = np.asarray(shapely.polygons(shapely.get_coordinates(shape.polygon.exterior)[None] + candidates[:, None, :]))
+    clear = ~np.asarray(shapely.intersects(moved[:, None], np.array([p.polygon for p in placed])[None, :])).any(axis=1)
+    free = candidates[clear]
+    nearest = np.argsort(np.linalg.norm(free, axis=1))[:ROW_NEAREST]
+    return free[rng.choice(nearest)]
 
 
 def _choose(
