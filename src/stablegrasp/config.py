@@ -60,8 +60,8 @@ class EntropyConfig:
     bins: int = 32
     max_height_m: float = 0.10  # upper edge of the last bin; heights above fall into it
     threshold: float = 0.5  # nats; push when H(heightmap) > threshold
-    # The gate also pushes where no grasp on the target leaves the open fingers clear of its neighbours
-    # (policy.selection.boxed_in): blocks packed at one height, which the entropy reads as uncluttered.
+    # The gate also pushes where the open fingers cannot reach the target clear of its neighbours
+    # (policy.selection.gated_primitive): blocks packed at one height, which the entropy reads as uncluttered.
     finger_check: bool = False
 
     def validate(self) -> None:

@@ -58,8 +58,9 @@ def load_agent(weights: Path, cfg: ObjectSetConfig, entropy_threshold: float | N
                action_prior: bool | None = None, finger_check: bool | None = None) -> Agent:
     """The policy of a weights file, gated at ``entropy_threshold`` nats instead of the file's own
     threshold, and selecting with the action prior or the gate's finger check on or off
-    (``action_prior``, ``finger_check``) instead of as trained, when given. A UserError for a threshold on weights without the gate or not finite and >= 0, and
-    for a prior on VPG's weights (its rule, the larger maximum of two plain Q maps, has none)."""
+    (``action_prior``, ``finger_check``) instead of as trained, when given. A UserError for a
+    threshold or a finger check on weights without the gate, a threshold not finite and >= 0, and a
+    prior on VPG's weights (its rule, the larger maximum of two plain Q maps, has none)."""
     agent = Agent.load(weights, cfg)
     if entropy_threshold is not None:
         if not agent.rule.entropy_gate:
