@@ -109,8 +109,7 @@ def make_scene(cfg: ObjectSetConfig, seed: int, phase: str = "clutter", mesh_dir
         rotation = _orientation(model, orientation or ORIENTATION[cfg.name], rng)
         shape = _Footprint.of(model, rotation)
         if i == 0:
-            r, a = TARGET_RADIUS_M * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
-            xy = np.array([r * np.cos(a), r * np.sin(a)])
+            xy = _in_disc(TARGET_RADIUS_M, rng)
         else:
             xy = _choose(shape, placed, floor, placements[0].position[:2], cfg.scene.layout, cfg.scene.spread_m, rng)
         z = shape.bottom_at(xy, placed, floor) + GAP_M - shape.zmin
@@ -165,11 +164,10 @@ def perturb_case(scene: Scene, seed: int) -> Scene:
     blocks moved one by one would start inside each other.
     """
     rng = np.random.default_rng(seed)
-    r, a = CASE_SHIFT_M * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
+    shift = np.append(_in_disc(CASE_SHIFT_M, rng), 0.0)
     turn = Rotation.from_euler("z", rng.uniform(-CASE_TURN_RAD, CASE_TURN_RAD))
     xy = np.array([o.position[:2] for o in scene.objects])
     centre = np.append((xy.min(axis=0) + xy.max(axis=0)) / 2.0, 0.0)
-    shift = np.array([r * np.cos(a), r * np.sin(a), 0.0])
     objects = tuple(
         dataclasses.replace(
             o,
@@ -232,13 +230,18 @@ def _stable_poses(model: ObjectModel) -> tuple[np.ndarray, np.ndarray]:
     return trimesh.poses.compute_stable_poses(parts.convex_hull, center_mass=parts.center_mass)
 
 
+def _in_disc(radius_m: float, rng: np.random.Generator) -> np.ndarray:
+    """A point (x, y) drawn uniformly from the disc of ``radius_m`` about the origin."""
+    r, a = radius_m * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
+    return np.array([r * np.cos(a), r * np.sin(a)])
+
+
 def _rows_scene(cfg: ObjectSetConfig, models: list[ObjectModel], floor: float, seed: int,
                 rng: np.random.Generator) -> Scene:
     """The ``rows`` layout: laid out square to the world axes, then turned as one by a random yaw about
     the target's centre."""
     frame = Rotation.from_euler("z", rng.uniform(0, 2 * np.pi))
-    r, a = TARGET_RADIUS_M * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
-    target_xy = np.array([r * np.cos(a), r * np.sin(a)])
+    target_xy = _in_disc(TARGET_RADIUS_M, rng)
     placed: list[_Footprint] = []
     placements: list[Placement] = []
     for i, model in enumerate(models):
