@@ -12,6 +12,8 @@ the neighbours' tops before they get there; else ``fingers_clear``. For each cla
 ``fingers_on_tops`` grasps out of the action space (where any grasp is left), the alternative to the
 push after a miss that was tried and not kept. ``--png`` draws the first decision of the first trial
 of each case: the heightmap, and the grasp Q maps (their maximum over rotations) with the chosen pixel.
+For every grasp that held a neighbour, ``held_neighbours`` names the neighbour and where it lay from
+the goal when the grasp was chosen (a block lying on the goal shows as a height above it).
 """
 
 from __future__ import annotations
@@ -76,6 +78,9 @@ def main() -> None:
             self.outcomes: dict[str, Counter] = {"fingers_on_tops": Counter(), "fingers_clear": Counter()}
             self.kind: str | None = None
             self.draw: str | None = None
+            self.case: str | None = None
+            self.offsets: dict[int, np.ndarray] = {}  # each object's centre from the target's, mm, at the grasp
+            self.neighbours: dict[str, dict[int, list[np.ndarray]]] = {}  # case -> held neighbour -> its offsets
 
         def before(self, env, heightmap, feasible, action) -> None:
             d = action.decision
@@ -89,10 +94,15 @@ def main() -> None:
             clear = pads_clear(heightmap, cfg.heightmap.resolution_m, agent.rotations, cfg.primitive.grasp_depth_m,
                                OCCUPIED_M)[d.rotation, d.row, d.col]
             self.kind = "fingers_clear" if clear else "fingers_on_tops"
+            at = {o.id: o.pose[:3, 3] for o in env.sim.objects()}
+            self.offsets = {i: (p - at[env.target_id]) * 1000 for i, p in at.items()} if env.target_id in at else {}
 
         def after(self, info) -> None:
             if self.kind:
                 self.outcomes[self.kind][info["grasp_outcome"]] += 1
+            held = info.get("held_id")
+            if info["grasp_outcome"] == "held_neighbour" and held in self.offsets:
+                self.neighbours.setdefault(self.case, {}).setdefault(int(held), []).append(self.offsets[held])
 
     places = GraspPlaces()
     completed: Counter = Counter()
@@ -103,12 +113,16 @@ def main() -> None:
         if case not in args.cases:
             continue
         places.draw = files[case].name if trial == 0 else None
+        places.case = files[case].name
         record = run_episode(env, agent, seed=seed, scene=scene, observer=places)
         completed[files[case].name] += record.success
         grasps, held = grasps + record.grasps, held + record.grasps_held_target
     result = {"policy": str(args.policy), "trials": args.trials, "cases": [files[c].name for c in args.cases],
               "finger_mask": args.finger_mask, "completed": dict(completed),
-              "goal_grasp_success": held / max(1, grasps), "grasps": {k: dict(v) for k, v in places.outcomes.items()}}
+              "goal_grasp_success": held / max(1, grasps), "grasps": {k: dict(v) for k, v in places.outcomes.items()},
+              # which neighbour a grasp held, how often, and where it lay from the goal (median, mm)
+              "held_neighbours": {case: {str(i): {"grasps": len(v), "offset_from_goal_mm": np.median(v, axis=0).round(1).tolist()}
+                                         for i, v in sorted(by_id.items())} for case, by_id in places.neighbours.items()}}
     print(json.dumps(result, indent=2))
     if args.json:
         write_json(args.json, result)
