@@ -7,6 +7,8 @@ heightmap: {size_m: 0.12, resolution_m: 0.002}
 # 2 mm heightmap cells need about 2 mm camera pixels: 320x240 at 0.45 m (160x120 leaves holes between teeth)
 camera: {width: 320, height: 240}
 # threshold: `stablegrasp calibrate-entropy --objects teeth --scenes 20` (alone 0.04-0.07, clutter 0.60-0.78 nats)
+# finger_check stays off: on development scenes (seeds 800000-800099) it left grasp success level (50.3% / 44.6%
+# without, 50.3% / 49.7% with, seeds 0 / 1) and cost 2-5 points of target success (docs/diagnosis.md, "0.8.15").
 entropy: {bins: 32, max_height_m: 0.06, threshold: 0.602}  # just below the least cluttered scene
 scene: {layout: bin, min_objects: 20, max_objects: 24, spread_m: 0.06}
 # push_height_m: 4 mm, below the top of a tooth lying flat (7-10 mm); at 8 mm pushes passed over them

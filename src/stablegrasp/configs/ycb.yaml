@@ -10,6 +10,8 @@ camera: {width: 320, height: 240}
 # actions and its grasps held 85.8% / 87.3% (seeds 0 / 1). 0.8.9: 2.2, above almost every clutter scene,
 # chosen on development scenes (seeds 800000-800199: 92.2% against 84.0% with 1.389's weights); trained
 # with it, 94.3% / 89.7% on the evaluation scenes (README, "0.8.9"). YCB parts can mostly be grasped as they lie.
+# finger_check stays off: on development scenes (seeds 800000-800099) it pushed in a third of the actions and
+# cost 3-5 points of target success (docs/diagnosis.md, "0.8.15").
 entropy: {bins: 32, max_height_m: 0.20, threshold: 2.2}
 scene: {layout: clutter, min_objects: 6, max_objects: 10, spread_m: 0.12}
 # centre_error_m: training heightmaps centred off the target by 2.5 mm a axis, as perception's centre is
