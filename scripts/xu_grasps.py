@@ -10,10 +10,13 @@ chosen on: ``fingers_on_tops`` when the heightmap under either open finger pad s
 height the grasp closes at (:func:`stablegrasp.geometry.fingers.pads_clear`), so the fingers land on
 the neighbours' tops before they get there; else ``fingers_clear``. For each class it counts the grasp outcomes. ``--finger-mask`` leaves the
 ``fingers_on_tops`` grasps out of the action space (where any grasp is left), the alternative to the
-push after a miss that was tried and not kept. ``--png`` draws the first decision of the first trial
+push after a miss that was tried and not kept. ``--grasp-on-target`` runs them with
+``primitive.grasp_on_target`` (grasps only where the goal is the top surface). ``--png`` draws the first decision of the first trial
 of each case: the heightmap, and the grasp Q maps (their maximum over rotations) with the chosen pixel.
 For every grasp that held a neighbour, ``held_neighbours`` names the neighbour and where it lay from
-the goal when the grasp was chosen (a block lying on the goal shows as a height above it).
+the goal when the grasp was chosen (a block lying on the goal shows as a height above it), where the
+grasp closed from each of them (``grasp_from_goal_mm``, ``grasp_from_neighbour_mm``, in the plane),
+its Q, and the best grasp Q within ``NEAR_GOAL_M`` of the heightmap's centre, the goal's (medians).
 """
 
 from __future__ import annotations
@@ -23,6 +26,10 @@ import json
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
+
+NEAR_GOAL_M = 0.010
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", required=True, type=Path, help="a blocks weights file")
@@ -31,20 +38,22 @@ def main() -> None:
     parser.add_argument("--json", type=Path)
     parser.add_argument("--png", type=Path)
     parser.add_argument("--finger-mask", action="store_true", help="no grasp whose finger pads land on tops")
+    parser.add_argument("--grasp-on-target", action="store_true",
+                        help="grasps only where the goal is the top surface (primitive.grasp_on_target)")
     args = parser.parse_args()
 
-    import numpy as np
     import torch
 
     from stablegrasp.config import load_config
     from stablegrasp.evaluation.evaluate import CASE_TRIAL_SEEDS, case_jobs, load_agent, make_eval_env, run_episode, xu_case_files
+    from stablegrasp.geometry.action import action_pose
     from stablegrasp.geometry.fingers import pads_clear
     from stablegrasp.policy.selection import OCCUPIED_M
     from stablegrasp.primitive import Primitive
     from stablegrasp.storage import write_json
 
     torch.set_num_threads(1)
-    cfg = load_config("blocks")
+    cfg = load_config("blocks", ["primitive.grasp_on_target=true"] if args.grasp_on_target else [])
     agent = load_agent(args.policy, cfg)
     env = make_eval_env(cfg, agent)
     if args.finger_mask:
@@ -80,7 +89,10 @@ def main() -> None:
             self.draw: str | None = None
             self.case: str | None = None
             self.offsets: dict[int, np.ndarray] = {}  # each object's centre from the target's, mm, at the grasp
-            self.neighbours: dict[str, dict[int, list[np.ndarray]]] = {}  # case -> held neighbour -> its offsets
+            self.grasp_xy = np.zeros(2)  # where the grasp closes, from the target's centre, mm
+            self.q = self.near_goal_q = 0.0
+            # case -> held neighbour -> per grasp: its offset (3), the grasp from goal and from it (mm), Q, best Q near the goal
+            self.neighbours: dict[str, dict[int, list[np.ndarray]]] = {}
 
         def before(self, env, heightmap, feasible, action) -> None:
             d = action.decision
@@ -96,13 +108,22 @@ def main() -> None:
             self.kind = "fingers_clear" if clear else "fingers_on_tops"
             at = {o.id: o.pose[:3, 3] for o in env.sim.objects()}
             self.offsets = {i: (p - at[env.target_id]) * 1000 for i, p in at.items()} if env.target_id in at else {}
+            if self.offsets:
+                pose = action_pose(d.primitive, d.rotation, d.row, d.col, heightmap, env.grid, agent.rotations,
+                                   env.sim.surface_z, cfg.primitive)
+                self.grasp_xy = (np.array(pose[:2]) - at[env.target_id][:2]) * 1000
+                _, grasp_q = agent.q_maps(heightmap, push=False)
+                n, r = heightmap.shape[0], int(NEAR_GOAL_M / cfg.heightmap.resolution_m)
+                self.q, self.near_goal_q = d.q_value, float(grasp_q[:, n // 2 - r:n // 2 + r + 1, n // 2 - r:n // 2 + r + 1].max())
 
         def after(self, info) -> None:
             if self.kind:
                 self.outcomes[self.kind][info["grasp_outcome"]] += 1
             held = info.get("held_id")
             if info["grasp_outcome"] == "held_neighbour" and held in self.offsets:
-                self.neighbours.setdefault(self.case, {}).setdefault(int(held), []).append(self.offsets[held])
+                offset = self.offsets[held]
+                self.neighbours.setdefault(self.case, {}).setdefault(int(held), []).append(np.r_[
+                    offset, np.hypot(*self.grasp_xy), np.hypot(*(self.grasp_xy - offset[:2])), self.q, self.near_goal_q])
 
     places = GraspPlaces()
     completed: Counter = Counter()
@@ -118,11 +139,11 @@ def main() -> None:
         completed[files[case].name] += record.success
         grasps, held = grasps + record.grasps, held + record.grasps_held_target
     result = {"policy": str(args.policy), "trials": args.trials, "cases": [files[c].name for c in args.cases],
-              "finger_mask": args.finger_mask, "completed": dict(completed),
+              "finger_mask": args.finger_mask, "grasp_on_target": args.grasp_on_target, "completed": dict(completed),
               "goal_grasp_success": held / max(1, grasps), "grasps": {k: dict(v) for k, v in places.outcomes.items()},
               # which neighbour a grasp held, how often, and where it lay from the goal (median, mm)
-              "held_neighbours": {case: {str(i): {"grasps": len(v), "offset_from_goal_mm": np.median(v, axis=0).round(1).tolist()}
-                                         for i, v in sorted(by_id.items())} for case, by_id in places.neighbours.items()}}
+              "held_neighbours": {case: {str(i): _neighbour_summary(np.array(v)) for i, v in sorted(by_id.items())}
+                                     for case, by_id in places.neighbours.items()}}
     print(json.dumps(result, indent=2))
     if args.json:
         write_json(args.json, result)
@@ -144,6 +165,14 @@ def main() -> None:
         fig.tight_layout()
         args.png.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(args.png, dpi=90)
+
+
+def _neighbour_summary(rows) -> dict:
+    """Medians of one held neighbour's grasps (rows of :class:`GraspPlaces`' ``neighbours``)."""
+    median = np.median(rows, axis=0)
+    return {"grasps": len(rows), "offset_from_goal_mm": median[:3].round(1).tolist(),
+            "grasp_from_goal_mm": round(float(median[3]), 1), "grasp_from_neighbour_mm": round(float(median[4]), 1),
+            "q": round(float(median[5]), 3), "best_q_near_goal": round(float(median[6]), 3)}
 
 
 if __name__ == "__main__":

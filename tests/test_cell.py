@@ -178,3 +178,24 @@ def test_a_grasp_from_the_view_pose_keeps_the_forearm_off_the_table(cell: SimCel
         assert cell.arm.check_linear([above, bottom, above]) is None
     finally:
         cell.arm.teleport(cell.home)
+
+
+def test_object_cells_are_where_that_object_is_the_top_surface(cell: SimCell) -> None:
+    """A block laid on the target hides the cells it covers: those are the cover's, not the target's."""
+    target, cover = (0.06, 0.06, 0.02), (0.03, 0.03, 0.02)
+    placements = (Placement(0, box_model(target), np.array([0.0, 0.0, 0.01]), yaw_quat(0.0)),
+                  Placement(1, box_model(cover), np.array([0.015, 0.0, 0.03]), yaw_quat(0.0)))
+    cell.load_scene(Scene("suspension", placements, target_id=0, settle=False))
+    heightmap, _, _, target_cells = cell.capture_object_cells((0.0, 0.0), 0)
+    _, _, _, cover_cells = cell.capture_object_cells((0.0, 0.0), 1)
+    assert cell.capture_object_cells((0.0, 0.0), None)[3] is None
+    assert not cell.capture_object_cells((0.2, 0.2), 0)[3].any()  # out of the view: seen nowhere
+    x, y = HeightmapGrid(cell.cfg.heightmap, (0.0, 0.0)).pixel_to_world(*np.indices(heightmap.shape))
+    margin = 0.004  # a cell and a bit: the edges' cells mix two surfaces
+    in_target = (np.abs(x) < target[0] / 2 - margin) & (np.abs(y) < target[1] / 2 - margin)
+    in_cover = (np.abs(x - 0.015) < cover[0] / 2 - margin) & (np.abs(y) < cover[1] / 2 - margin)
+    near_cover = (np.abs(x - 0.015) < cover[0] / 2 + margin) & (np.abs(y) < cover[1] / 2 + margin)
+    assert target_cells[in_target & ~near_cover].all()
+    assert not target_cells[in_cover].any() and cover_cells[in_cover].all()
+    outside = (np.abs(x) > target[0] / 2 + margin) | (np.abs(y) > target[1] / 2 + margin)
+    assert not (target_cells | cover_cells)[outside].any()

@@ -49,6 +49,7 @@ class FakeCell:
     def __init__(self, cfg, *, refuse: bool = False) -> None:
         self.cfg = cfg
         self.refuse = refuse
+        self.hidden = False  # capture_object_cells sees none of the object, as of a target covered whole
         self.xy: dict[int, np.ndarray] = {}
         self.calls: list[tuple] = []
 
@@ -72,6 +73,15 @@ class FakeCell:
         for p in self.xy.values():
             hm[np.hypot(x - p[0], y - p[1]) <= RADIUS_M] = HEIGHT_M
         return hm, np.zeros((4, 4)), np.eye(4)
+
+    def capture_object_cells(self, center_xy, object_id):
+        """The capture, and the disc of ``object_id`` in it (None for no object; none where hidden)."""
+        hm, depth, pose = self.capture_heightmap(center_xy)
+        if object_id is None:
+            return hm, depth, pose, None
+        x, y = HeightmapGrid(self.cfg.heightmap, tuple(center_xy)).pixel_to_world(*np.indices(hm.shape))
+        p = self.xy[object_id]
+        return hm, depth, pose, (np.hypot(x - p[0], y - p[1]) <= RADIUS_M) & (not self.hidden)
 
     def grasp(self, x, y, z, yaw):
         self.calls.append(("grasp", x, y, z, yaw))
@@ -260,6 +270,22 @@ def test_a_table_leaves_every_action_feasible_and_a_grasp_reports_its_outcome(cf
     n = cfg.heightmap.pixels
     _, _, _, _, info = env.step((Primitive.GRASP, 0, n // 2, n // 2))
     assert info["grasp_outcome"] == "held_target"
+
+
+def test_grasps_on_target_keep_only_the_grasps_that_close_on_the_target(cfg):
+    cfg = load_config("suspension", ["primitive.grasp_on_target=true"])
+    env = make_env(cfg)
+    env.reset(seed=0)
+    mask = env.action_mask()
+    x, y = env.grid.pixel_to_world(*np.indices(mask.shape[2:]))
+    on_target = np.hypot(x, y) <= RADIUS_M  # the fake scene's target lies at the origin
+    assert (mask[Primitive.GRASP] == on_target).all() and mask[Primitive.PUSH].all()
+    env.sim.hidden = True  # nothing of the target seen: every grasp stays in, a cover's too
+    env.step((Primitive.PUSH, 0, 0, 0))
+    assert env.action_mask() is None or env.action_mask().all()
+    _, _, terminated, _, info = env.step((Primitive.GRASP, 0, *np.argwhere(on_target)[0]))
+    assert terminated and info["target_held"]
+    assert env.action_mask() is None  # the target is held: no cells to keep grasps to
 
 
 class ChooseyCell(FakeCell):

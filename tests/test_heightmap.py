@@ -77,6 +77,14 @@ def test_invalid_depth_pixels_are_ignored():
     assert (~known).all(axis=1).sum() > 10 and known.all(axis=1).sum() > 10
 
 
+def test_a_frame_whose_valid_pixels_miss_the_box_leaves_every_cell_unknown():
+    intr = Intrinsics.from_fov(320, 240, 70.0, 55.0)
+    beside = np.zeros((240, 320))
+    beside[:3, :3] = 0.40  # valid, but their points lie outside the box
+    for depth in (beside, np.zeros((240, 320))):
+        assert np.isnan(heightmap_from_depth(depth, intr, looking_down(0.45), GRID)).all()
+
+
 def test_points_beyond_the_surface_bounds_are_left_out():
     grid = HeightmapGrid(HeightmapConfig(size_m=0.1, resolution_m=0.01), (0.0, 0.0))
     points = np.array([[0.01, 0.01, 0.02], [0.04, 0.0, 0.09]])  # an object, and a wall's top

@@ -234,6 +234,8 @@ def test_the_finger_check_rides_in_the_weights_and_pushes_instead_of_a_grasp_ont
     agent = load_agent(tmp_path / "checked.pt", plain)  # trained with it: acts with it
     assert agent.rule.fingers is not None and load_agent(tmp_path / "checked.pt", plain, finger_check=False).rule.fingers is None
     assert Agent(plain).rule.fingers is None and Agent(cfg, Method("vpg")).rule.fingers is None
+    with pytest.raises(ValueError, match="part of the entropy gate"):
+        Agent(cfg, Method("vpg")).set_rule(finger_check=True)  # the agent itself keeps the check with its gate
     assert load_agent(resolve_policy("pretrained", "blocks", "ours"), plain).rule.fingers is not None  # trained with it
     asked = load_config("teeth", ["entropy.finger_check=true"])
     older = load_agent(resolve_policy("pretrained", "teeth", "ours"), asked)  # trained before the check existed

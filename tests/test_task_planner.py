@@ -237,6 +237,27 @@ def test_a_grasp_on_the_target_that_held_a_neighbour_is_not_a_success():
     assert report.success and report.placed_neighbours == 1 and report.grasps == 2
 
 
+def test_a_neighbour_held_beside_the_target_s_last_place_is_not_the_target():
+    # The target moved off its place unseen (the side camera lost it): the heightmap there shows a
+    # neighbour within the centre window, none of it on the target's core. Taking that neighbour
+    # leaves nothing the wrist camera saw of the target, so it is not the target.
+    n = CFG.heightmap.pixels
+    cell = ScriptedCell(SCENE, script=[2])  # the grasp lifts the shaft, a neighbour
+
+    def capture(xy):
+        hm = np.zeros((n, n), np.float32)
+        hm[n // 2 + 5:n // 2 + 9, n // 2 - 2:n // 2 + 2] = 0.02  # 10-16 mm from the centre
+        return hm
+
+    cell.capture = capture
+    cell.look = lambda: [Detection(i, c, xy, 100, 1e-3, 0.0) for i, (c, xy) in cell.objects.items() if i != 1]
+    p = planner(cell)
+    first = p.tracker.update([Detection(i, c, xy, 100, 1e-3, 0.0) for i, (c, xy) in cell.objects.items()])
+    _fixed_grasps(p, (n // 2 + 6, n // 2))  # on the neighbour, inside the centre window
+    report = p.pursue(next(d for d in first if d.class_name == "spring"))
+    assert not report.success and report.placed_neighbours == 1
+
+
 def test_a_target_neither_camera_sees_ends_the_attempt():
     cell = ScriptedCell(SCENE, script=[])
     p = planner(cell)

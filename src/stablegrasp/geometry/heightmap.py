@@ -89,6 +89,8 @@ def depth_to_world(depth: np.ndarray, intrinsics: Intrinsics, world_T_camera: np
         raise ValueError(f"depth image is {z.shape}, intrinsics say {(intrinsics.height, intrinsics.width)}")
     region = region or (slice(None), slice(None))
     z = z[region]
+    if z.size == 0:  # no valid pixel sees the box (an object's own pixels that lie beside it)
+        return np.zeros((0, 3), np.float32)
     xn, yn = (r[region] for r in _normalised_rays(intrinsics))
     ray_x, ray_y = xn[0], yn[:, 0]  # per column, per row
     rotation = np.asarray(world_T_camera[:3, :3], dtype=np.float32)

@@ -110,6 +110,8 @@ class Agent:
         if action_prior is not None:
             self.rule = dataclasses.replace(self.rule, action_prior=bool(action_prior))
         if finger_check is not None:
+            if finger_check and not self.rule.entropy_gate:
+                raise ValueError("the finger check is part of the entropy gate, which this agent's method has not")
             self.rule = dataclasses.replace(self.rule, fingers=self._fingers(finger_check))
 
     @property
@@ -147,8 +149,8 @@ class Agent:
         push_q, grasp_q = self.q_maps(heightmap, push=decided != Primitive.GRASP, grasp=decided != Primitive.PUSH)
         chosen = decided if decided is not None else choose_primitive(push_q, grasp_q, heightmap, entropy, self.rule, feasible)
         greedy, refused_ahead = self._greedy(chosen, push_q, grasp_q, heightmap, excluded, feasible, check)
-        if (primitive is None and self.rule.entropy_gate and self.rule.fingers is not None
-                and chosen == Primitive.GRASP and not fingers_clear(greedy, heightmap, self.rule.fingers)):
+        if (primitive is None and self.rule.fingers is not None and chosen == Primitive.GRASP
+                and not fingers_clear(greedy, heightmap, self.rule.fingers)):
             # The gate's finger check on the grasp it would make (selection.gated_primitive).
             chosen = decided = Primitive.PUSH
             push_q, _ = self.q_maps(heightmap, grasp=False)

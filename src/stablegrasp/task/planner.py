@@ -14,7 +14,8 @@ it never reads ground truth. Per target, within the set's action budget:
 4. look again: after a grasp that holds something, the held object is placed in the drop zone and
    the target counts as grasped when the grasp was on the target's region of the heightmap and the
    target is gone from the work surface: the side camera no longer sees it, and the wrist camera,
-   looking again, no longer sees its core where it stood; otherwise the target's new centre comes
+   looking again, no longer sees its core where it stood (a core it saw empty before the grasp
+   shows nothing leave, so a grasp beside a lost target's last place never counts); otherwise the target's new centre comes
    from the side camera (tracked ids). A target the side camera no longer sees is looked for at its last place,
    and the attempt ends when the heightmap shows nothing there either. A class target
    (``run(target_class=CLASS)``) asks for any object of the class: a grasp that holds something counts
@@ -303,13 +304,16 @@ class TaskPlanner:
         of the cells within CORE_M of the centre that were occupied before the grasp, at most
         STILL_THERE_FRACTION still stand within SAME_HEIGHT_M of their height. The side camera's "gone"
         alone is not enough: it misses objects (a tooth under others), and a neighbour held while the
-        target stays put must not count. A lower object uncovered under the target reads as gone."""
+        target stays put must not count. A lower object uncovered under the target reads as gone. Where
+        the core showed nothing before the grasp (the target had moved off it: a push, or a grasp that
+        closed on nothing, left the heightmap on its last place), there is nothing to see leave, and
+        a neighbour held from beside that place must not count either."""
         if self.cell.move_camera_above(xy) is not None:
             return True  # nowhere to look from: the side camera's word stands
         core_before = self._centre(before, CORE_M)
         occupied = occupied_cells(core_before)
         if not occupied.any():
-            return True
+            return False
         core_after = np.nan_to_num(self._centre(self.cell.capture(xy), CORE_M), nan=0.0)
         same = np.abs(core_after - np.nan_to_num(core_before, nan=0.0)) < SAME_HEIGHT_M
         return float(same[occupied].mean()) <= STILL_THERE_FRACTION

@@ -64,6 +64,11 @@ class WristDepthCamera:
     def capture(self, region: tuple[slice, slice] | None = None) -> np.ndarray:
         """Depth image (H, W) float32, metres along the optical axis, 0 where invalid; with ``region``
         (rows, cols) only those pixels are cast and the rest are 0."""
+        return self.capture_labelled(region)[0]
+
+    def capture_labelled(self, region: tuple[slice, slice] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`capture`'s depth image, and beside it (H, W) int32 the body each pixel's ray met
+        (-1 where it met none or was not cast): the simulator's instance segmentation."""
         h, w = self._intrinsics.height, self._intrinsics.width
         rows, cols = region or (slice(0, h), slice(0, w))
         rays = self._rays_camera[rows, cols]
@@ -81,7 +86,9 @@ class WristDepthCamera:
         depth = np.zeros((h, w), np.float32)
         depth[rows, cols] = np.where(distance >= 0, distance * rays[..., 2].reshape(-1), 0.0).reshape(rays.shape[:2])
         depth[(depth < self.config.min_range_m) | (depth > self.config.max_range_m)] = 0.0
-        return depth
+        body = np.full((h, w), -1, np.int32)
+        body[rows, cols] = np.where(geom >= 0, self.model.geom_bodyid[np.maximum(geom, 0)], -1).reshape(rays.shape[:2])
+        return depth, body
 
     def region_seeing(self, corners_world: np.ndarray, margin_px: int = 2) -> tuple[slice, slice]:
         """The pixel rectangle (rows, cols) that sees every point of the convex hull of these world

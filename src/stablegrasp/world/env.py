@@ -18,7 +18,10 @@ a target that left the work cell, lies where the wrist camera cannot be brought 
 centre lies outside the work surface (pushed out of a bin), ends it too (failure).
 ``cfg.action_budget`` actions truncate it.
 A refused primitive changes nothing but still costs an action; :meth:`GraspEnv.check` asks the cell
-first without spending one.
+first without spending one. With ``primitive.grasp_on_target`` (off by default) :meth:`GraspEnv.action_mask`
+keeps the grasps to the cells where the target is the top surface, from the simulator's instance
+segmentation of the wrist image: the target mask Xu et al. give their policy, which the paper's
+method goes without (docs/design.md).
 
 ``info`` holds the ground truth: target_id, held_id, target_held, drift_mm, rotation_deg,
 entropy_before, entropy_after, refused (reason or None), executed, primitive, pose (x, y, z, yaw),
@@ -132,6 +135,7 @@ class GraspEnv(gym.Env):
         self._noise_rng = np.random.default_rng(0)
         self._heightmap = np.zeros((n, n), np.float32)
         self._grid = HeightmapGrid(cfg.heightmap, (0.0, 0.0))
+        self._target_cells: np.ndarray | None = None  # (N, N) bool with primitive.grasp_on_target, else None
         self._actions = 0
         self.target_id = -1
         self.scene: Scene | None = None
@@ -149,9 +153,15 @@ class GraspEnv(gym.Env):
         episode's centre error."""
         return float(target_xy[0] + self._centre_offset[0]), float(target_xy[1] + self._centre_offset[1])
 
-    def _capture(self, center_xy: tuple[float, float]) -> tuple[np.ndarray, HeightmapGrid]:
+    def _capture(self, center_xy: tuple[float, float], target_present: bool = True) -> tuple[np.ndarray, HeightmapGrid]:
+        """The heightmap centred at ``center_xy`` and its grid; with ``primitive.grasp_on_target``
+        the target's top cells in it too (``self._target_cells``; None when the target is gone)."""
         grid = HeightmapGrid(self.cfg.heightmap, center_xy)
-        heightmap, depth, world_T_camera = self.sim.capture_heightmap(center_xy)
+        if self.cfg.primitive.grasp_on_target:
+            heightmap, depth, world_T_camera, self._target_cells = self.sim.capture_object_cells(
+                center_xy, self.target_id if target_present else None)
+        else:
+            heightmap, depth, world_T_camera = self.sim.capture_heightmap(center_xy)
         if self.depth_noise is not None:
             from stablegrasp.world.cell import wrist_intrinsics
 
@@ -201,9 +211,18 @@ class GraspEnv(gym.Env):
 
     def action_mask(self) -> np.ndarray | None:
         """(2, R, N, N) mask of the actions on the current observation that the cell's fixtures leave
-        room for, on known cells (:func:`stablegrasp.geometry.feasibility.action_mask`); None when all are."""
-        return action_mask(self._heightmap, self._grid, self.sim.surface_bounds, self.cfg.learning.rotations,
+        room for, on known cells (:func:`stablegrasp.geometry.feasibility.action_mask`); None when all are.
+        With ``primitive.grasp_on_target`` only the grasps closing where the target is the top surface
+        stay in, where any does: a target covered whole leaves every grasp in, its cover's too."""
+        mask = action_mask(self._heightmap, self._grid, self.sim.surface_bounds, self.cfg.learning.rotations,
                            self.cfg.primitive.push_length_m)
+        if self._target_cells is None:
+            return mask
+        mask = np.ones((2, self.cfg.learning.rotations, *self._heightmap.shape), bool) if mask is None else mask.copy()
+        on_target = mask[Primitive.GRASP] & self._target_cells
+        if on_target.any():
+            mask[Primitive.GRASP] = on_target
+        return mask
 
     def pose_of(self, primitive: int, k: int, row: int, col: int) -> tuple[float, float, float, float]:
         """World pose (x, y, z, yaw) of an action on the current observation (:mod:`stablegrasp.geometry.action`)."""
@@ -250,7 +269,7 @@ class GraspEnv(gym.Env):
         try:
             # The target is gone once held (or lost): the last view stays centred where it was.
             self._heightmap, self._grid = self._capture(self._view_centre(center) if center is not None
-                                                        else self._grid.center)
+                                                        else self._grid.center, target_present=center is not None)
         except UserError as exc:
             # The action knocked the target where the wrist camera cannot look: the episode fails.
             # The view is unknown, so the "after" state repeats the "before" one (no push reward).

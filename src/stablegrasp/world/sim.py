@@ -28,6 +28,7 @@ from stablegrasp.world.cameras import COLLISION_GROUP, ColourCamera, WristDepthC
 from stablegrasp.world.objects.model import Placement, Scene
 
 LIFTED_FRACTION = 0.5  # an object counts as lifted when it rose by this fraction of the lift height
+ON_TOP_M = 0.005  # an object is on top in a cell where its own points read within this of the cell's height
 # What a loaded scene's data starts from (load_scene, settled_state): everything mj_step reads (time,
 # qpos, qvel, act, solver warm start, controls, applied forces, ...).
 SETTLED_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -164,12 +165,26 @@ class SimCell:
     # ---- cameras
     def capture_heightmap(self, center_xy: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Wrist camera straight down above center_xy at capture_height_m: (heightmap, depth, world_T_camera)."""
+        heightmap, depth, pose, _ = self.capture_object_cells(center_xy, None)
+        return heightmap, depth, pose
+
+    def capture_object_cells(self, center_xy: tuple[float, float], object_id: int | None
+                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """:meth:`capture_heightmap`, and the heightmap's cells (N, N) bool where the wrist camera sees
+        object ``object_id`` on top (None for no object): its points make the cell's height, within
+        ``ON_TOP_M``. What an instance mask of the wrist image gives a real cell."""
         self.arm.teleport(self.view_joints(center_xy))
         grid = HeightmapGrid(self.cfg.heightmap, (float(center_xy[0]), float(center_xy[1])))
-        depth = self.camera.capture(self.camera.region_seeing(self._box_column(grid)))
+        depth, body = self.camera.capture_labelled(self.camera.region_seeing(self._box_column(grid)))
         pose = self.camera.pose()
         heightmap = heightmap_from_depth(depth, self._intrinsics, pose, grid, self.surface_z, self.surface_bounds)
-        return heightmap, depth, pose
+        if object_id is None:
+            return heightmap, depth, pose, None
+        own = np.where(body == self.index.object_bodies[object_id], depth, 0.0)
+        own_heights = heightmap_from_depth(own, self._intrinsics, pose, grid, self.surface_z, self.surface_bounds)
+        with np.errstate(invalid="ignore"):
+            cells = (own_heights > 0) & (np.abs(own_heights - heightmap) < ON_TOP_M)  # False where unseen (NaN)
+        return heightmap, depth, pose, cells
 
     def _box_column(self, grid: HeightmapGrid) -> np.ndarray:
         """The 8 world corners of the heightmap's box from the surface up to the top of the tallest
