@@ -218,7 +218,7 @@ class GraspEnv(gym.Env):
                            self.cfg.primitive.push_length_m)
         if self._target_cells is None:
             return mask
-        mask = np.ones((2, self.cfg.learning.rotations, *self._heightmap.shape), bool) if mask is None else mask.copy()
+        mask = np.ones((2, self.cfg.learning.rotations, *self._heightmap.shape), bool) if mask is None else mask
         on_target = mask[Primitive.GRASP] & self._target_cells
         if on_target.any():
             mask[Primitive.GRASP] = on_target
