@@ -75,6 +75,22 @@ def test_rows_stand_blocks_edge_to_edge_at_one_height():
     assert rest_movement(scene, seconds=1.0).max() < 0.01  # standing, they stay where they were set
 
 
+def test_covered_lays_a_block_on_the_target_that_stays_there():
+    from stablegrasp.world.sim import SimCell
+
+    cfg = load_config("blocks", ["scene.layout=covered"])
+    scene = scenes.make_scene(cfg, 3)
+    target, cover = scene.objects[0], scene.objects[-1]
+    assert np.hypot(*(cover.position[:2] - target.position[:2])) <= scenes.COVER_OFFSET_M + 1e-9
+    cell = SimCell(cfg)
+    cell.load_scene(scene)  # dropped and settled
+    at = {o.id: o.pose[:3, 3] for o in cell.objects()}
+    assert at[cover.id][2] > at[target.id][2] + 0.02  # still on the target's top, not slid off
+    assert np.hypot(*(at[cover.id][:2] - at[target.id][:2])) < 0.03
+    with pytest.raises(UserError, match="min_objects must be >= 2"):
+        load_config("blocks", ["scene.layout=covered", "scene.min_objects=1", "scene.max_objects=1"])
+
+
 def test_teeth_are_poured_onto_each_other():
     scene = scenes.make_scene(load_config("teeth"), 5)
     assert len(scene.objects) >= 20

@@ -110,14 +110,14 @@ class CameraConfig:
             raise UserError(f"camera.width and camera.height must be at most {MAX_CAMERA_PIXELS} pixels")
 
 
-LAYOUTS = ("packed", "bin", "clutter", "rows")
+LAYOUTS = ("packed", "bin", "clutter", "rows", "covered")
 
 
 @dataclass(frozen=True)
 class SceneConfig:
     """How a scene of this set is laid out around its target."""
 
-    layout: str = "packed"  # packed | bin | clutter | rows
+    layout: str = "packed"  # packed | bin | clutter | rows | covered
     min_objects: int = 7
     max_objects: int = 7
     spread_m: float = 0.08  # radius around the target within which neighbours are placed
@@ -233,8 +233,10 @@ class ObjectSetConfig:
         _positive(self, "action_budget")
         if self.surface not in ("table", "bin"):
             raise UserError(f"surface must be table or bin, not {self.surface!r}")
-        if self.scene.layout == "rows" and self.surface != "table":
-            raise UserError(f"scene.layout=rows stands parts edge to edge on a table; {self.name}'s lie in a bin")
+        if self.scene.layout in ("rows", "covered") and self.surface != "table":
+            raise UserError(f"scene.layout={self.scene.layout} stands parts edge to edge on a table; {self.name}'s lie in a bin")
+        if self.scene.layout == "covered" and self.scene.min_objects < 2:
+            raise UserError("scene.layout=covered lays a block on the target: scene.min_objects must be >= 2")
         for f in fields(self):
             value = getattr(self, f.name)
             if dataclasses.is_dataclass(value):

@@ -13,7 +13,10 @@ nothing starts interpenetrating; the cell then drops it and lets it settle (``Sc
 - ``rows`` (blocks' development scenes for Xu et al.'s hard cases): every block stood on its face
   nearest ``ROW_HEIGHT_M`` tall, squared to one yaw, and set edge to edge with the blocks already
   placed (a millimetre or two apart), nearest the target first: a plateau of one height with seams,
-  as in Xu's cases, drawn afresh from each seed.
+  as in Xu's cases, drawn afresh from each seed;
+- ``covered`` (blocks' development scenes for Xu's case 8): the ``rows`` layout with its last block
+  laid on the target's top instead, its centre within ``COVER_OFFSET_M`` of the target's: the goal
+  under another block, drawn afresh from each seed.
 
 Phase ``alone`` is the target by itself near the centre (training phase 1).
 """
@@ -50,6 +53,7 @@ CANDIDATES = 200  # positions tried per object
 ROW_HEIGHT_M = 0.05  # the height every block of a ``rows`` scene stands to (each of VPG's blocks has such a face)
 ROW_GAP_M = (0.0005, 0.002)  # the range of the gaps between neighbours in a row
 ROW_NEAREST = 4  # a row's next block goes to one of the this many free places nearest the target
+COVER_OFFSET_M = 0.01  # a ``covered`` scene's cover has its centre within this of the target's, in the plane
 # How each set's parts are turned before the random yaw: as built (suspension parts and YCB scans are
 # built resting), onto a stable face drawn by its probability (VPG's block frames are not resting
 # poses), or uniformly at random (teeth tumbling into a bin).
@@ -101,7 +105,7 @@ def make_scene(cfg: ObjectSetConfig, seed: int, phase: str = "clutter", mesh_dir
         models = [dataclasses.replace(m, rgba=(*VPG_COLOURS[colours[i % len(colours)]], 1.0)) for i, m in enumerate(models)]
 
     floor = cell.surface_z(cfg)  # the table top, or the bin's floor
-    if cfg.scene.layout == "rows" and phase == "clutter":
+    if cfg.scene.layout in ("rows", "covered") and phase == "clutter":
         return _rows_scene(cfg, models, floor, seed, rng)
     placed: list[_Footprint] = []
     placements: list[Placement] = []
@@ -238,21 +242,27 @@ def _in_disc(radius_m: float, rng: np.random.Generator) -> np.ndarray:
 
 def _rows_scene(cfg: ObjectSetConfig, models: list[ObjectModel], floor: float, seed: int,
                 rng: np.random.Generator) -> Scene:
-    """The ``rows`` layout: laid out square to the world axes, then turned as one by a random yaw about
-    the target's centre."""
+    """The ``rows`` and ``covered`` layouts: laid out square to the world axes, then turned as one by a
+    random yaw about the target's centre."""
     frame = Rotation.from_euler("z", rng.uniform(0, 2 * np.pi))
     target_xy = _in_disc(TARGET_RADIUS_M, rng)
     placed: list[_Footprint] = []
     placements: list[Placement] = []
     for i, model in enumerate(models):
-        rotation = _squared_on_face(model, ROW_HEIGHT_M, rng)
-        shape = _Footprint.of(model, rotation)
-        xy = np.zeros(2) if i == 0 else _beside(shape, placed, rng)
-        z = floor + GAP_M - shape.zmin
+        if cfg.scene.layout == "covered" and i == len(models) - 1:
+            rotation = _orientation(model, "stable", rng)
+            shape = _Footprint.of(model, rotation)
+            xy = _in_disc(COVER_OFFSET_M, rng)
+            z = placed[0].zmax + GAP_M - shape.zmin
+        else:
+            rotation = _squared_on_face(model, ROW_HEIGHT_M, rng)
+            shape = _Footprint.of(model, rotation)
+            xy = np.zeros(2) if i == 0 else _beside(shape, placed, rng)
+            z = floor + GAP_M - shape.zmin
         placed.append(shape.moved(xy, z))
         world_xy = target_xy + frame.apply(np.append(xy, 0.0))[:2]
         placements.append(Placement(i, model, np.array([*world_xy, z]), (frame * rotation).as_quat(scalar_first=True)))
-    return Scene(cfg.name, tuple(placements), target_id=0, seed=seed, settle=True, meta={"phase": "clutter", "layout": "rows"})
+    return Scene(cfg.name, tuple(placements), target_id=0, seed=seed, settle=True, meta={"phase": "clutter", "layout": cfg.scene.layout})
 
 
 def _squared_on_face(model: ObjectModel, height_m: float, rng: np.random.Generator) -> Rotation:
