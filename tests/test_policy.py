@@ -379,3 +379,15 @@ def test_the_agent_acts_on_the_first_greedy_action_the_cell_accepts():
                        check=lambda d: "no IK solution" if (d.rotation, d.row, d.col) in refused else None)
     assert action.refused_ahead == ("no IK solution",) and action.decision != plain.decision
     assert action.greedy == action.decision and plain.refused_ahead == ()
+
+
+def test_a_heightmap_with_no_feasible_action_is_refused_with_one_line():
+    from stablegrasp.geometry.feasibility import action_mask
+
+    cfg = load_config("suspension")
+    agent = Agent(cfg, Method("ours"), seed=0)
+    n = cfg.heightmap.pixels
+    unseen = np.full((n, n), np.nan, np.float32)  # a camera that saw nothing of the box
+    feasible = action_mask(unseen, HeightmapGrid(cfg.heightmap, (0.0, 0.0)), None, agent.rotations, cfg.primitive.push_length_m)
+    with pytest.raises(UserError, match=f"no action is feasible on this heightmap \\({n * n} of {n * n} cells unknown"):
+        agent.act(unseen, feasible=feasible)

@@ -138,6 +138,8 @@ BAD = {
                                    "the depth image is 320x240, the recording's intrinsics say 640x240"),
     "NaN depth": (_damage_depth(np.full((240, 320), np.nan, np.float32)), "no valid pixel"),
     "all-zero depth": (_damage_depth(np.zeros((240, 320), np.float32)), "no valid pixel"),
+    "valid pixels beside the box alone": (_damage_depth(np.pad(np.full((3, 3), 0.45, np.float32), ((0, 237), (0, 317)))),
+                                          "no valid depth pixel sees the heightmap's box around (0.000, 0.000) m"),
     "millimetres": (_damage_depth(_flat_table(0.001)), "it looks like millimetres"),
     "not an array": (lambda f: (f / "frame_0000_depth.npy").write_bytes(b"\x00" * 50), "not a readable .npy array"),
     "binary index": (lambda f: (f / INDEX).write_bytes(bytes(range(256))), "not a text file"),

@@ -14,6 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
+from stablegrasp.errors import UserError
 from stablegrasp.geometry.heightmap import HeightmapGrid, Intrinsics, SurfaceBounds, check_depth_units, heightmap_from_depth
 
 LOOK_DOWN = np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]])  # world_R_camera: optical axis down, x along x
@@ -49,9 +50,18 @@ def wrist_heightmap(depth: np.ndarray, intrinsics: Intrinsics, world_T_camera: n
                     surface_z_m: float, bounds: SurfaceBounds | None, min_range_m: float | None = None) -> np.ndarray:
     """The heightmap (N, N) metres above the work surface at ``surface_z_m`` within ``bounds`` of a depth
     image (metres) taken from ``world_T_camera``; a UserError for depth that is not in metres or holds
-    nothing. ``min_range_m``, for a camera looking straight down: nothing lies higher than its
-    height less this, so only the pixels that can see the box's column are back-projected."""
+    nothing, or none of whose valid pixels sees the box. ``min_range_m``, for a camera looking straight
+    down: nothing lies higher than its height less this, so only the pixels that can see the box's
+    column are back-projected."""
     above = float(world_T_camera[2, 3]) - surface_z_m
     check_depth_units(depth, max(above, 0.05))
     top = None if min_range_m is None else max(above - min_range_m, 0.01)
-    return heightmap_from_depth(depth, intrinsics, world_T_camera, grid, surface_z_m, bounds, top)
+    heightmap = heightmap_from_depth(depth, intrinsics, world_T_camera, grid, surface_z_m, bounds, top)
+    on_surface = np.isfinite(heightmap)
+    if bounds is not None:  # cells beyond the surface read 0 whatever the camera saw
+        on_surface &= bounds.contains(*grid.pixel_to_world(*np.indices(heightmap.shape)))
+    if not on_surface.any():
+        x, y = grid.center
+        raise UserError(f"no valid depth pixel sees the heightmap's box around ({x:.3f}, {y:.3f}) m: "
+                        "check the camera pose and where the camera looks")
+    return heightmap

@@ -140,6 +140,11 @@ class Agent:
         actions the greedy choice must not repeat; ``feasible``: the (2, R, N, N) mask of actions the
         cell's fixtures allow; ``check``: the cell's answer to whether it would refuse an action, asked
         about the greedy one until it accepts one (see :mod:`stablegrasp.policy.selection`)."""
+        if feasible is not None and not feasible.any():
+            # Else the argmax would pick a masked action: a push or grasp where the camera saw nothing.
+            unknown = int(np.isnan(heightmap).sum())
+            raise UserError(f"no action is feasible on this heightmap ({unknown} of {heightmap.size} cells unknown, "
+                            "the rest left no room by the fixtures): is the camera above the work surface?")
         entropy = heightmap_entropy(heightmap, self.cfg.entropy)
         # With the gate (or the caller) the primitive is known before any Q map, greedy or exploring:
         # only its network runs.
