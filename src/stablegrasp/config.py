@@ -140,9 +140,9 @@ class PrimitiveConfig:
     grasp_depth_m: float = 0.02  # how far below the chosen surface point the fingertips go
     lift_height_m: float = 0.20
     hold_s: float = 0.5
-    # Grasps only where the target is the top surface of the wrist view, where any such grasp is left
-    # (world.env.GraspEnv.action_mask): a rule of the simulated env from its instance segmentation, off
-    # by default; the networks' input is the same either way.
+    # Keep the grasps to the cells where the target is the top surface, where any such grasp is feasible
+    # (world.env.GraspEnv.action_mask): the simulated env's target mask, from its instance segmentation;
+    # not the paper's method, so off by default. The networks' input is the same either way.
     grasp_on_target: bool = False
 
     def validate(self) -> None:

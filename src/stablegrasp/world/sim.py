@@ -172,7 +172,7 @@ class SimCell:
                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         """:meth:`capture_heightmap`, and the heightmap's cells (N, N) bool where the wrist camera sees
         object ``object_id`` on top (None for no object): its points make the cell's height, within
-        ``ON_TOP_M``. What an instance mask of the wrist image gives a real cell."""
+        ``ON_TOP_M``: what an instance mask of the wrist image would give a real cell, which has none."""
         self.arm.teleport(self.view_joints(center_xy))
         grid = HeightmapGrid(self.cfg.heightmap, (float(center_xy[0]), float(center_xy[1])))
         depth, body = self.camera.capture_labelled(self.camera.region_seeing(self._box_column(grid)))
