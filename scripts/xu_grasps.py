@@ -46,7 +46,6 @@ def main() -> None:
 
     from stablegrasp.config import load_config
     from stablegrasp.evaluation.evaluate import CASE_TRIAL_SEEDS, case_jobs, load_agent, make_eval_env, run_episode, xu_case_files
-    from stablegrasp.geometry.action import action_pose
     from stablegrasp.geometry.fingers import pads_clear
     from stablegrasp.policy.selection import OCCUPIED_M
     from stablegrasp.primitive import Primitive
@@ -96,6 +95,7 @@ def main() -> None:
 
         def before(self, env, heightmap, feasible, action) -> None:
             d = action.decision
+            grasp_q = None
             if self.draw is not None:
                 _, grasp_q = agent.q_maps(heightmap, push=False)
                 first_decisions.append((self.draw, heightmap, grasp_q.max(axis=0), d))
@@ -109,10 +109,9 @@ def main() -> None:
             at = {o.id: o.pose[:3, 3] for o in env.sim.objects()}
             self.offsets = {i: (p - at[env.target_id]) * 1000 for i, p in at.items()} if env.target_id in at else {}
             if self.offsets:
-                pose = action_pose(d.primitive, d.rotation, d.row, d.col, heightmap, env.grid, agent.rotations,
-                                   env.sim.surface_z, cfg.primitive)
-                self.grasp_xy = (np.array(pose[:2]) - at[env.target_id][:2]) * 1000
-                _, grasp_q = agent.q_maps(heightmap, push=False)
+                self.grasp_xy = (np.array(env.pose_of(*action.as_env_action())[:2]) - at[env.target_id][:2]) * 1000
+                if grasp_q is None:
+                    _, grasp_q = agent.q_maps(heightmap, push=False)
                 n, r = heightmap.shape[0], int(NEAR_GOAL_M / cfg.heightmap.resolution_m)
                 self.q, self.near_goal_q = d.q_value, float(grasp_q[:, n // 2 - r:n // 2 + r + 1, n // 2 - r:n // 2 + r + 1].max())
 

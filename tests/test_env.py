@@ -282,7 +282,7 @@ def test_grasps_on_target_keep_only_the_grasps_that_close_on_the_target(cfg):
     assert (mask[Primitive.GRASP] == on_target).all() and mask[Primitive.PUSH].all()
     env.sim.hidden = True  # nothing of the target seen: every grasp stays in, a cover's too
     env.step((Primitive.PUSH, 0, 0, 0))
-    assert env.action_mask() is None or env.action_mask().all()
+    assert env.action_mask().all()
     _, _, terminated, _, info = env.step((Primitive.GRASP, 0, *np.argwhere(on_target)[0]))
     assert terminated and info["target_held"]
     assert env.action_mask() is None  # the target is held: no cells to keep grasps to
