@@ -432,3 +432,53 @@ def test_vpg_two_phase_starts_with_grasps_on_the_target_alone(cfg, tmp_path):
 def test_two_phase_is_for_vpg(tmp_path, capsys):
     assert main(["train", "--objects", "suspension", "--method", "ours", "--two-phase", "--out", str(tmp_path)]) == 2
     assert "applies to --method vpg" in capsys.readouterr().err
+
+
+def _blocking_env(cfg, blocked):
+    """A fake-cell env whose mask leaves no action where ``blocked(resets, steps)`` says so (counted
+    within the episode), as a tooth in a bin corner leaves none."""
+    env = make_env(cfg)
+    counts = {"resets": 0, "steps": 0}
+    reset, step, mask = env.reset, env.step, env.action_mask
+
+    def counted_reset(**kw):
+        counts["resets"], counts["steps"] = counts["resets"] + 1, 0
+        return reset(**kw)
+
+    def counted_step(action):
+        counts["steps"] += 1
+        return step(action)
+
+    def blocking_mask():
+        if blocked(counts["resets"], counts["steps"]):
+            return np.zeros((2, cfg.learning.rotations, cfg.heightmap.pixels, cfg.heightmap.pixels), bool)
+        return mask()
+
+    env.reset, env.step, env.action_mask = counted_reset, counted_step, blocking_mask
+    return env
+
+
+def test_training_passes_over_a_scene_out_of_reach_and_truncates_where_an_action_leaves_it_so():
+    from stablegrasp.learning.rollout import Rollout
+
+    cfg = load_config("suspension")
+    # the first scene starts out of reach; the second is after its first action
+    rollout = Rollout(cfg, TrainSettings(steps=3, seed=2),
+                      make_env=lambda c, r: _blocking_env(c, lambda resets, steps: resets == 1 or (resets == 2 and steps >= 1)))
+    first = rollout.step(0.0, 2)
+    assert first.episode == 1  # episode 0 was passed over without an action
+    assert first.truncated and first.info["out_of_reach"]
+    assert first.label == pytest.approx(first.reward)  # nothing to bootstrap from
+    assert rollout.step(0.0, 2).episode == 2
+
+
+def test_an_evaluation_episode_out_of_reach_ends_as_a_failure():
+    from stablegrasp.evaluation.evaluate import run_episode
+    from stablegrasp.evaluation.metrics import summarise
+    from stablegrasp.policy.agent import Agent
+
+    cfg = load_config("suspension")
+    env = _blocking_env(cfg, lambda resets, steps: steps >= 1)  # the first action leaves the target out of reach
+    record = run_episode(env, Agent(cfg, Method("ours"), seed=0), seed=5)
+    assert record.out_of_reach and not record.success and record.actions == 1
+    assert summarise([record])["episodes_out_of_reach"] == 1

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from stablegrasp.config import load_config
-from stablegrasp.errors import UserError
+from stablegrasp.errors import NothingFeasible, UserError
 from stablegrasp.geometry.heightmap import HeightmapGrid, yaw_of_rotation
 from stablegrasp.method import Method
 from stablegrasp.policy.agent import Agent, resolve_policy
@@ -389,5 +389,5 @@ def test_a_heightmap_with_no_feasible_action_is_refused_with_one_line():
     n = cfg.heightmap.pixels
     unseen = np.full((n, n), np.nan, np.float32)  # a camera that saw nothing of the box
     feasible = action_mask(unseen, HeightmapGrid(cfg.heightmap, (0.0, 0.0)), None, agent.rotations, cfg.primitive.push_length_m)
-    with pytest.raises(UserError, match=f"no action is feasible on this heightmap \\({n * n} of {n * n} cells unknown"):
+    with pytest.raises(NothingFeasible, match=f"no action is feasible on this heightmap \\({n * n} of {n * n} cells unknown.*work surface"):
         agent.act(unseen, feasible=feasible)

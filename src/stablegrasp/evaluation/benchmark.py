@@ -244,6 +244,7 @@ METRIC_KEYS = (
     "grasp_outcomes",
     "refusals",
     "refused_ahead",
+    "episodes_out_of_reach",
 )
 
 
@@ -266,7 +267,8 @@ def summarise_run(run_dir: Path) -> dict[str, Any]:
     return {
         "greedy_curve": None if curve is None else curve["points"],
         "converged": None if curve is None else curve["converged"],
-        "evaluation": {k: evaluation.get(k) for k in METRIC_KEYS},  # evaluations before 0.2 lack the outcomes
+        # evaluations before 0.2 lack the outcomes, before 0.8.17 the out-of-reach count
+        "evaluation": {k: evaluation.get(k) for k in METRIC_KEYS},
         "training_actions": lines[-1]["step"] if lines else 0,
         "training_episodes": len(episodes),
         "phase2_start_step": min((x["step"] for x in lines if x["phase"] == 2), default=None),

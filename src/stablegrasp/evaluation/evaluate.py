@@ -28,7 +28,7 @@ from tqdm import tqdm
 
 from stablegrasp import __version__
 from stablegrasp.config import ObjectSetConfig, config_to_dict
-from stablegrasp.errors import UserError
+from stablegrasp.errors import NothingFeasible, UserError
 from stablegrasp.evaluation.metrics import EpisodeRecord, summarise
 from stablegrasp.learning.rewards import make_reward
 from stablegrasp.learning.settings import TrainSettings
@@ -112,7 +112,8 @@ def run_episode(env: GraspEnv, agent: Agent, *, seed: int, scene: Scene | None =
     asked about the greedy action first, and one it would refuse is passed over for the next best
     (:func:`~stablegrasp.policy.selection.best_accepted`); an action that was refused or changed
     nothing is not repeated in the same state, and a grasp that closed on nothing is followed by a
-    push (:mod:`stablegrasp.policy.repeat`)."""
+    push (:mod:`stablegrasp.policy.repeat`). A state in which the cell allows no action at all (the
+    target out of its reach) ends the episode as a failure, ``out_of_reach``."""
     obs, _ = env.reset(seed=seed, options={"phase": "clutter", "scene": scene})
     record = EpisodeRecord(seed=seed)
     guard = RepeatGuard(agent.cfg.reward)
@@ -120,8 +121,12 @@ def run_episode(env: GraspEnv, agent: Agent, *, seed: int, scene: Scene | None =
     while not done:
         heightmap = obs["heightmap"]
         feasible = env.action_mask()
-        action = agent.act(heightmap, primitive=guard.primitive(), excluded=guard.skip(None, heightmap), feasible=feasible,
-                           check=lambda d: env.check((d.primitive, d.rotation, d.row, d.col)))
+        try:
+            action = agent.act(heightmap, primitive=guard.primitive(), excluded=guard.skip(None, heightmap),
+                               feasible=feasible, check=lambda d: env.check((d.primitive, d.rotation, d.row, d.col)))
+        except NothingFeasible:
+            record.out_of_reach = True  # a failure: the cell leaves no action on the target
+            break
         for reason in action.refused_ahead:
             _count(record.refused_ahead, action.decision.primitive, reason)
         if observer:

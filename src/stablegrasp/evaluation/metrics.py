@@ -32,6 +32,7 @@ class EpisodeRecord:
     refusals: dict[str, int] = field(default_factory=dict)  # refusal reason, coordinates left out -> count
     # the same, of the better greedy actions the cell was asked about and refused before one it took
     refused_ahead: dict[str, int] = field(default_factory=dict)
+    out_of_reach: bool = False  # ended in a state where the cell allowed no action (a failure)
 
 
 def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
@@ -69,6 +70,7 @@ def summarise(episodes: Sequence[EpisodeRecord]) -> dict[str, Any]:
         "grasp_outcomes": _total(e.grasp_outcomes for e in episodes),
         "refusals": _total(e.refusals for e in episodes),
         "refused_ahead": _total(e.refused_ahead for e in episodes),
+        "episodes_out_of_reach": sum(e.out_of_reach for e in episodes),
     }
 
 

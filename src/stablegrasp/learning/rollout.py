@@ -12,7 +12,9 @@ Episodes: rollout ``index`` of ``count`` plays training episodes ``index, index 
 run (:func:`training_scene_seed` below turns them into scene seeds), starting at
 ``next_episode``; a new episode starts lazily, at the first action asked for after the previous one
 ended, so that it takes the phase the learner says then (the learner may have ended phase 1 on the
-transition that ended it).
+transition that ended it). A scene whose target the cell cannot reach at the start (every action
+left no room by the fixtures: a tooth in a bin corner) is passed over for the next; an action that
+leaves it out of reach truncates its episode (``info["out_of_reach"]``), with nothing to bootstrap from.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from typing import Any, Callable
 import numpy as np
 
 from stablegrasp.config import ObjectSetConfig
+from stablegrasp.errors import NothingFeasible
 from stablegrasp.geometry.heightmap import heightmap_changed
 from stablegrasp.learning.rewards import make_reward
 from stablegrasp.method import Method
@@ -106,14 +109,17 @@ class Rollout:
 
     def step(self, epsilon: float, phase: int) -> Transition:
         seconds: dict[str, float] = {}
-        if self._state is None:
+        while self._state is None:
             t0 = time.perf_counter()
             self._episode, self._phase = self.next_episode, phase
             self.next_episode += self.count
             options = {"phase": "alone" if phase == 1 else "clutter"}
             obs, _ = self.env.reset(seed=training_scene_seed(self.settings.seed, self._episode), options=options)
-            seconds["reset"] = time.perf_counter() - t0
-            self._state = (obs["heightmap"], self._act(obs["heightmap"], epsilon))
+            seconds["reset"] = seconds.get("reset", 0.0) + time.perf_counter() - t0
+            try:
+                self._state = (obs["heightmap"], self._act(obs["heightmap"], epsilon))
+            except NothingFeasible:
+                continue  # a scene whose target starts out of the cell's reach teaches nothing: the next one
         heightmap, action = self._state
         t0 = time.perf_counter()
         obs, reward, terminated, truncated, info = self.env.step(action.as_env_action())
@@ -122,7 +128,12 @@ class Rollout:
         next_heightmap = obs["heightmap"]
         t0 = time.perf_counter()
         held = bool(info["target_held"])
-        next_action = self._act(next_heightmap, epsilon) if bootstraps(self.settings.method, terminated, held) else None
+        next_action = None
+        if bootstraps(self.settings.method, terminated, held):
+            try:
+                next_action = self._act(next_heightmap, epsilon)
+            except NothingFeasible:  # the action left the target out of reach: the episode ends, worth nothing after
+                truncated = info["out_of_reach"] = True
         seconds["forward"] = time.perf_counter() - t0
         changed = held or heightmap_changed(heightmap, next_heightmap, self.cfg.reward)
         value = next_value(None if next_action is None else next_action.greedy.q_value, changed)

@@ -29,7 +29,7 @@ import numpy as np
 import torch
 
 from stablegrasp.config import ObjectSetConfig
-from stablegrasp.errors import UserError
+from stablegrasp.errors import NothingFeasible, UserError
 from stablegrasp.geometry.entropy import heightmap_entropy
 from stablegrasp.method import Method
 from stablegrasp.policy.network import QNetworks
@@ -143,8 +143,9 @@ class Agent:
         if feasible is not None and not feasible.any():
             # Else the argmax would pick a masked action: a push or grasp where the camera saw nothing.
             unknown = int(np.isnan(heightmap).sum())
-            raise UserError(f"no action is feasible on this heightmap ({unknown} of {heightmap.size} cells unknown, "
-                            "the rest left no room by the fixtures): is the camera above the work surface?")
+            hint = ": is the camera above the work surface?" if 2 * unknown > heightmap.size else ""
+            raise NothingFeasible(f"no action is feasible on this heightmap ({unknown} of {heightmap.size} cells "
+                                  f"unknown, the rest left no room by the fixtures){hint}")
         entropy = heightmap_entropy(heightmap, self.cfg.entropy)
         # With the gate (or the caller) the primitive is known before any Q map, greedy or exploring:
         # only its network runs.
