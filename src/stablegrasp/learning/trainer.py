@@ -412,6 +412,7 @@ class Trainer:
             "rotation_deg": info["rotation_deg"],
             "refused": info["refused"],
             "grasp_outcome": info["grasp_outcome"],
+            **({"out_of_reach": True} if info.get("out_of_reach") else {}),  # it truncated its episode (rollout)
             "seconds": {**asdict(times), **{k: v for k, v in t.seconds.items() if k not in asdict(times)}},
         }
 
