@@ -13,6 +13,10 @@ the neighbours' tops before they get there; else ``fingers_clear``. For each cla
 push after a miss that was tried and not kept. ``--grasp-on-target`` runs them with
 ``primitive.grasp_on_target`` (grasps only where the goal is the top surface). ``--png`` draws the first decision of the first trial
 of each case: the heightmap, and the grasp Q maps (their maximum over rotations) with the chosen pixel.
+``goal_at_close`` gives, per case and grasp outcome, how far the goal turned while the
+fingers closed (degrees, median) and how far the grasp's closing line lay from square to the goal's
+nearest face (the goal's body x axis; degrees, median): a block that tips as the pads meet it slips
+out. ``--set KEY=VALUE`` changes a setting of the blocks set, as ``stablegrasp evaluate --set`` does.
 For every grasp that held a neighbour, ``held_neighbours`` names the neighbour and where it lay from
 the goal when the grasp was chosen (a block lying on the goal shows as a height above it), where the
 grasp closed from each of them (``grasp_from_goal_mm``, ``grasp_from_neighbour_mm``, in the plane),
@@ -40,6 +44,7 @@ def main() -> None:
     parser.add_argument("--finger-mask", action="store_true", help="no grasp whose finger pads land on tops")
     parser.add_argument("--grasp-on-target", action="store_true",
                         help="grasps only where the goal is the top surface (primitive.grasp_on_target)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a setting of the blocks set")
     args = parser.parse_args()
 
     import torch
@@ -52,7 +57,7 @@ def main() -> None:
     from stablegrasp.storage import write_json
 
     torch.set_num_threads(1)
-    cfg = load_config("blocks", ["primitive.grasp_on_target=true"] if args.grasp_on_target else [])
+    cfg = load_config("blocks", (["primitive.grasp_on_target=true"] if args.grasp_on_target else []) + args.set)
     agent = load_agent(args.policy, cfg)
     env = make_eval_env(cfg, agent)
     if args.finger_mask:
@@ -92,6 +97,9 @@ def main() -> None:
             self.q = self.near_goal_q = 0.0
             # case -> held neighbour -> per grasp: its offset (3), the grasp from goal and from it (mm), Q, best Q near the goal
             self.neighbours: dict[str, dict[int, list[np.ndarray]]] = {}
+            # case -> outcome -> per grasp: (the goal's turn while the fingers closed, the closing line from square to its face), degrees
+            self.at_close: dict[str, dict[str, list[tuple[float, float]]]] = {}
+            self.closing: dict = {}
 
         def before(self, env, heightmap, feasible, action) -> None:
             d = action.decision
@@ -100,7 +108,8 @@ def main() -> None:
                 _, grasp_q = agent.q_maps(heightmap, push=False)
                 first_decisions.append((self.draw, heightmap, grasp_q.max(axis=0), d))
                 self.draw = None
-            self.kind = None
+            self.kind, self.closing = None, {}
+            env.sim.arm.__dict__.pop("close_gripper", None)  # a watch left by a grasp that never closed
             if d.primitive != Primitive.GRASP:
                 return
             clear = pads_clear(heightmap, cfg.heightmap.resolution_m, agent.rotations, cfg.primitive.grasp_depth_m,
@@ -109,15 +118,37 @@ def main() -> None:
             at = {o.id: o.pose[:3, 3] for o in env.sim.objects()}
             self.offsets = {i: (p - at[env.target_id]) * 1000 for i, p in at.items()} if env.target_id in at else {}
             if self.offsets:
+                self._watch_close(env, env.pose_of(*action.as_env_action())[3])
                 self.grasp_xy = (np.array(env.pose_of(*action.as_env_action())[:2]) - at[env.target_id][:2]) * 1000
                 if grasp_q is None:
                     _, grasp_q = agent.q_maps(heightmap, push=False)
                 n, r = heightmap.shape[0], int(NEAR_GOAL_M / cfg.heightmap.resolution_m)
                 self.q, self.near_goal_q = d.q_value, float(grasp_q[:, n // 2 - r:n // 2 + r + 1, n // 2 - r:n // 2 + r + 1].max())
 
+        def _watch_close(self, env, yaw: float) -> None:
+            """Keep the goal's orientation before the grasp and when the fingers have closed."""
+            arm, goal = env.sim.arm, env.target_id
+            pose = lambda: next(o.pose[:3, :3] for o in env.sim.objects() if o.id == goal)  # noqa: E731
+            before, close = pose(), arm.close_gripper
+            face = np.arctan2(before[1, 0], before[0, 0])
+            off = np.degrees(yaw - face) % 90.0
+            self.closing["yaw_from_face_deg"] = float(min(off, 90.0 - off))
+
+            def watched() -> bool:
+                detected = close()
+                turn = before.T @ pose()
+                self.closing["turn_deg"] = float(np.degrees(np.arccos(np.clip((np.trace(turn) - 1) / 2, -1, 1))))
+                arm.close_gripper = close
+                return detected
+
+            arm.close_gripper = watched
+
         def after(self, info) -> None:
             if self.kind:
                 self.outcomes[self.kind][info["grasp_outcome"]] += 1
+            if "turn_deg" in self.closing:
+                self.at_close.setdefault(self.case, {}).setdefault(info["grasp_outcome"], []).append(
+                    (self.closing["turn_deg"], self.closing["yaw_from_face_deg"]))
             held = info.get("held_id")
             if info["grasp_outcome"] == "held_neighbour" and held in self.offsets:
                 offset = self.offsets[held]
@@ -141,6 +172,11 @@ def main() -> None:
               "finger_mask": args.finger_mask, "grasp_on_target": args.grasp_on_target, "completed": dict(completed),
               "goal_grasp_success": held / max(1, grasps), "grasps": {k: dict(v) for k, v in places.outcomes.items()},
               # which neighbour a grasp held, how often, and where it lay from the goal (median, mm)
+              "goal_at_close": {case: {outcome: {"grasps": len(v), "turn_deg_median": round(float(np.median([t for t, _ in v])), 1),
+                                                 "yaw_from_face_deg_median": round(float(np.median([y for _, y in v])), 1)}
+                                       for outcome, v in sorted(by_outcome.items())}
+                                for case, by_outcome in places.at_close.items()},
+              "settings": args.set,
               "held_neighbours": {case: {str(i): _neighbour_summary(np.array(v)) for i, v in sorted(by_id.items())}
                                      for case, by_id in places.neighbours.items()}}
     print(json.dumps(result, indent=2))
