@@ -118,8 +118,9 @@ def main() -> None:
             at = {o.id: o.pose[:3, 3] for o in env.sim.objects()}
             self.offsets = {i: (p - at[env.target_id]) * 1000 for i, p in at.items()} if env.target_id in at else {}
             if self.offsets:
-                self._watch_close(env, env.pose_of(*action.as_env_action())[3])
-                self.grasp_xy = (np.array(env.pose_of(*action.as_env_action())[:2]) - at[env.target_id][:2]) * 1000
+                x, y, _, yaw = env.pose_of(*action.as_env_action())
+                self._watch_close(env, yaw)
+                self.grasp_xy = (np.array([x, y]) - at[env.target_id][:2]) * 1000
                 if grasp_q is None:
                     _, grasp_q = agent.q_maps(heightmap, push=False)
                 n, r = heightmap.shape[0], int(NEAR_GOAL_M / cfg.heightmap.resolution_m)

@@ -482,3 +482,15 @@ def test_an_evaluation_episode_out_of_reach_ends_as_a_failure():
     record = run_episode(env, Agent(cfg, Method("ours"), seed=0), seed=5)
     assert record.out_of_reach and not record.success and record.actions == 1
     assert summarise([record])["episodes_out_of_reach"] == 1
+
+
+def test_training_scenes_that_all_start_out_of_reach_are_the_users_error():
+    from stablegrasp.errors import NothingFeasible
+    from stablegrasp.learning.rollout import MAX_SCENES_OUT_OF_REACH, Rollout
+
+    cfg = load_config("suspension")
+    rollout = Rollout(cfg, TrainSettings(steps=3, seed=2), make_env=lambda c, r: _blocking_env(c, lambda resets, steps: True))
+    with pytest.raises(NothingFeasible, match=f"{MAX_SCENES_OUT_OF_REACH} training scenes in a row"):
+        rollout.step(0.0, 2)
+    assert rollout.next_episode == MAX_SCENES_OUT_OF_REACH
+

@@ -36,6 +36,9 @@ from stablegrasp.world.env import GraspEnv, named_depth_noise
 
 TRAIN_SEED_BASE = 1_000_000
 SEEDS_PER_RUN = 100_000
+# Scenes in a row passed over because their target starts out of reach before that is the user's
+# error (a camera that sees nothing, a box around no surface): a bin corner is rare, a run of them is not.
+MAX_SCENES_OUT_OF_REACH = 20
 
 
 def training_scene_seed(run_seed: int, episode: int) -> int:
@@ -109,6 +112,7 @@ class Rollout:
 
     def step(self, epsilon: float, phase: int) -> Transition:
         seconds: dict[str, float] = {}
+        passed_over = 0
         while self._state is None:
             t0 = time.perf_counter()
             self._episode, self._phase = self.next_episode, phase
@@ -118,8 +122,11 @@ class Rollout:
             seconds["reset"] = seconds.get("reset", 0.0) + time.perf_counter() - t0
             try:
                 self._state = (obs["heightmap"], self._act(obs["heightmap"], epsilon))
-            except NothingFeasible:
-                continue  # a scene whose target starts out of the cell's reach teaches nothing: the next one
+            except NothingFeasible as e:  # a scene whose target starts out of the cell's reach teaches nothing
+                passed_over += 1
+                if passed_over == MAX_SCENES_OUT_OF_REACH:
+                    raise NothingFeasible(f"{passed_over} training scenes in a row start with the target out of "
+                                          f"reach; the last: {e}") from None
         heightmap, action = self._state
         t0 = time.perf_counter()
         obs, reward, terminated, truncated, info = self.env.step(action.as_env_action())
