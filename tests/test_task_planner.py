@@ -330,3 +330,13 @@ def test_the_class_a_grasp_took_is_the_one_whose_count_fell_most():
     tie = look("molar", "molar", "premolar")
     assert took_one_of(before, tie, "molar") is None and took_one_of(before, tie, "premolar") is None
     assert took_one_of(before, tie, "incisor") is False
+
+
+def test_a_target_out_of_the_cells_reach_ends_its_attempt_not_the_task():
+    from stablegrasp.geometry.heightmap import SurfaceBounds
+
+    cell = ScriptedCell(SCENE, script=[])
+    cell.surface_bounds = SurfaceBounds((0.5, 0.6), (0.5, 0.6))  # a bin far from every object: no action fits
+    reports = planner(cell).run(target_class="spring")
+    assert [r.success for r in reports] == [False] and reports[0].actions == 0
+    assert reports[0].ended.startswith("out of the cell's reach: no action is feasible")

@@ -42,6 +42,7 @@ import cv2
 import numpy as np
 
 from stablegrasp.config import ObjectSetConfig
+from stablegrasp.errors import NothingFeasible
 from stablegrasp.geometry.action import action_pose
 from stablegrasp.geometry.feasibility import action_mask
 from stablegrasp.geometry.heightmap import HeightmapGrid, SurfaceBounds
@@ -251,7 +252,11 @@ class TaskPlanner:
             relooks = 0
             grid = HeightmapGrid(self.cfg.heightmap, xy)
             before = self.seen
-            record, decision = self._act(heightmap, grid, report, excluded, guard.primitive())
+            try:
+                record, decision = self._act(heightmap, grid, report, excluded, guard.primitive())
+            except NothingFeasible as e:  # a target in a bin corner: this attempt is over, not the task
+                report.ended = f"out of the cell's reach: {e}"
+                break
             guard.tried(xy, heightmap, decision, refused=record.refused is not None, missed=record.missed)
             if record.holding:
                 self.cell.place_held()
