@@ -472,7 +472,8 @@ def test_training_passes_over_a_scene_out_of_reach_and_truncates_where_an_action
     assert rollout.step(0.0, 2).episode == 2
 
 
-def test_an_evaluation_episode_out_of_reach_ends_as_a_failure():
+def test_an_evaluation_episode_out_of_reach_ends_as_a_failure(capsys):
+    from stablegrasp.cli.evaluate import print_summary
     from stablegrasp.evaluation.evaluate import run_episode
     from stablegrasp.evaluation.metrics import summarise
     from stablegrasp.policy.agent import Agent
@@ -482,6 +483,8 @@ def test_an_evaluation_episode_out_of_reach_ends_as_a_failure():
     record = run_episode(env, Agent(cfg, Method("ours"), seed=0), seed=5)
     assert record.out_of_reach and not record.success and record.actions == 1
     assert summarise([record])["episodes_out_of_reach"] == 1
+    print_summary({**summarise([record]), "object_set": "suspension", "method": "ours"})
+    assert "1 of the episodes ended with the target out of the cell's reach" in capsys.readouterr().out
 
 
 def test_training_scenes_that_all_start_out_of_reach_are_the_users_error():

@@ -162,4 +162,5 @@ def print_summary(result: dict) -> None:
         f"{result['object_set']}/{result['method']}: target success {pct(t)} over {result['episodes']} episodes; "
         f"grasp success {pct(g)} of {g['n']} grasps; mean actions {result['mean_actions']}; "
         f"push ratio {result['push_ratio']}; grasp outcomes {result['grasp_outcomes']}"
+        + (f"; {n} of the episodes ended with the target out of the cell's reach" if (n := result["episodes_out_of_reach"]) else "")
     )
