@@ -203,6 +203,10 @@ class HeightmapGrid:
         y = self.center[1] + (np.asarray(row) + 0.5 - half) * self.resolution
         return x, y
 
+    def cells_on(self, surface: SurfaceBounds) -> np.ndarray:
+        """(N, N) bool: the cells whose centre lies on ``surface`` (the rest read 0 in a heightmap)."""
+        return surface.contains(*self.pixel_to_world(*np.indices((self.pixels, self.pixels))))
+
     def world_to_pixel(self, x: np.ndarray | float, y: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """Cell (row, col) that world (x, y) falls in; may lie outside [0, pixels)."""
         half = self.pixels / 2.0
@@ -234,8 +238,7 @@ class HeightmapGrid:
         with np.errstate(invalid="ignore", divide="ignore"):
             heightmap = median_known((total / count).reshape(n, n))  # NaN where count is 0
         if surface is not None:
-            x, y = self.pixel_to_world(*np.meshgrid(np.arange(n), np.arange(n), indexing="ij"))
-            heightmap[~surface.contains(x, y)] = 0.0
+            heightmap[~self.cells_on(surface)] = 0.0
         return heightmap.astype(np.float32)
 
 

@@ -59,7 +59,7 @@ def wrist_heightmap(depth: np.ndarray, intrinsics: Intrinsics, world_T_camera: n
     heightmap = heightmap_from_depth(depth, intrinsics, world_T_camera, grid, surface_z_m, bounds, top)
     on_surface = np.isfinite(heightmap)
     if bounds is not None:  # cells beyond the surface read 0 whatever the camera saw
-        on_surface &= bounds.contains(*grid.pixel_to_world(*np.indices(heightmap.shape)))
+        on_surface &= grid.cells_on(bounds)
     if not on_surface.any():
         x, y = grid.center
         raise UserError(f"no valid depth pixel sees the heightmap's box around ({x:.3f}, {y:.3f}) m: "
