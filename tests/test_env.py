@@ -304,10 +304,14 @@ class ChooseyCell(FakeCell):
         return "no IK solution at tool position (0.1, 0.2, 0.3)"
 
 
-def test_the_greedy_loop_passes_over_what_the_cell_would_refuse_without_spending_an_action(cfg):
+def test_the_greedy_loop_passes_over_what_the_cell_would_refuse_without_spending_an_action():
     from stablegrasp.evaluation.evaluate import run_episode
     from stablegrasp.policy.agent import Agent
 
+    # Without the gate's finger check, which could turn a grasp the cell was asked about into a push
+    # (test_policy.py) on the untrained network's near-tied Q values: then the cell is asked one more
+    # time than this test counts, and whether it is depends on the last bits of those values.
+    cfg = load_config("suspension", ["entropy.finger_check=false"])
     cell = ChooseyCell(cfg)
     env = GraspEnv(cfg, reward=make_reward(Method("ours"), cfg.reward), phase="clutter", sim=cell, scenes=fake_scene)
     record = run_episode(env, Agent(cfg, Method("ours"), seed=1), seed=5)

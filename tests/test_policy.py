@@ -377,8 +377,34 @@ def test_the_agent_acts_on_the_first_greedy_action_the_cell_accepts():
     refused = {(plain.decision.rotation, plain.decision.row, plain.decision.col)}
     action = agent.act(hm, primitive=Primitive.GRASP,
                        check=lambda d: "no IK solution" if (d.rotation, d.row, d.col) in refused else None)
-    assert action.refused_ahead == ("no IK solution",) and action.decision != plain.decision
+    assert action.refused_ahead == ((Primitive.GRASP, "no IK solution"),) and action.decision != plain.decision
     assert action.greedy == action.decision and plain.refused_ahead == ()
+
+
+def test_a_grasp_the_finger_check_turns_into_a_push_keeps_the_refusals_asked_for_it():
+    import dataclasses
+
+    cfg = load_config("suspension")
+    agent = Agent(cfg, Method("ours"))
+    assert agent.rule.fingers is not None
+    agent.rule = dataclasses.replace(agent.rule, threshold=10.0)  # the entropy says grasp
+    n, r, cube = cfg.heightmap.pixels, agent.rotations, round(0.05 / cfg.heightmap.resolution_m)
+    c = n // 2
+    hm = np.zeros((n, n), np.float32)
+    hm[c - cube // 2:c + cube // 2 + 1, :] = 0.05  # a row of cubes along x: grasps across it clear
+    grasp_q = np.zeros((r, n, n), np.float32)
+    grasp_q[0, c, c], grasp_q[r // 2, c, c] = 1.0, 0.9  # the two best close along the row
+    agent.q_maps = lambda heightmap, push=True, grasp=True: (np.zeros_like(grasp_q), grasp_q)
+    asked = []
+
+    def check(d):  # refuses the first action it is asked about
+        asked.append(d.primitive)
+        return "no IK solution" if len(asked) == 1 else None
+
+    # The best grasp refused, the next would land its pads on the neighbours' tops: a push.
+    action = agent.act(hm, check=check)
+    assert asked[:2] == [Primitive.GRASP] * 2 and action.decision.primitive == Primitive.PUSH
+    assert action.refused_ahead == ((Primitive.GRASP, "no IK solution"),)
 
 
 def test_a_heightmap_with_no_feasible_action_is_refused_with_one_line():

@@ -127,8 +127,8 @@ def run_episode(env: GraspEnv, agent: Agent, *, seed: int, scene: Scene | None =
         except NothingFeasible:
             record.out_of_reach = True  # a failure: the cell leaves no action on the target
             break
-        for reason in action.refused_ahead:
-            _count(record.refused_ahead, action.decision.primitive, reason)
+        for primitive, reason in action.refused_ahead:
+            _count(record.refused_ahead, primitive, reason)
         if observer:
             observer.before(env, heightmap, feasible, action)
         obs, _, terminated, truncated, info = env.step(action.as_env_action())

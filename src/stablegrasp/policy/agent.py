@@ -62,7 +62,9 @@ class Action:
     greedy: Decision  # the greedy action; its Q is the state's value for bootstrapping
     entropy: float  # H(heightmap), nats
     explored: bool
-    refused_ahead: tuple[str, ...] = ()  # why the cell refused better greedy actions, asked before this one
+    # The better greedy actions the cell refused, asked before this one: (their primitive, why). A grasp
+    # the finger check turned into a push leaves its refusals here too.
+    refused_ahead: tuple[tuple[Primitive, str], ...] = ()
 
     def as_env_action(self) -> tuple[int, int, int, int]:
         d = self.decision
@@ -160,7 +162,8 @@ class Agent:
             # The gate's finger check on the grasp it would make (selection.gated_primitive).
             chosen = decided = Primitive.PUSH
             push_q, _ = self.q_maps(heightmap, grasp=False)
-            greedy, refused_ahead = self._greedy(chosen, push_q, grasp_q, heightmap, excluded, feasible, check)
+            greedy, push_refused = self._greedy(chosen, push_q, grasp_q, heightmap, excluded, feasible, check)
+            refused_ahead += push_refused
         if epsilon <= 0 or self.rng.random() >= epsilon:
             return Action(greedy, greedy, entropy, explored=False, refused_ahead=tuple(refused_ahead))
         # VPG's exploration draws the primitive at random where nothing decided it (both Q maps were computed).
@@ -175,11 +178,12 @@ class Agent:
 
     def _greedy(self, chosen: Primitive, push_q: np.ndarray | None, grasp_q: np.ndarray | None, heightmap: np.ndarray,
                 excluded: Sequence[Decision], feasible: np.ndarray | None, check: Check | None
-                ) -> tuple[Decision, list[str]]:
+                ) -> tuple[Decision, list[tuple[Primitive, str]]]:
         """The greedy action of ``chosen``, and why the cell refused better ones (asked with ``check``)."""
         if check is None:
             return best_pixel(chosen, push_q, grasp_q, heightmap, self.rule, excluded, feasible), []
-        return best_accepted(chosen, push_q, grasp_q, heightmap, self.rule, check, excluded, feasible)
+        decision, reasons = best_accepted(chosen, push_q, grasp_q, heightmap, self.rule, check, excluded, feasible)
+        return decision, [(chosen, reason) for reason in reasons]
 
     def _random_action(self, primitive: Primitive, heightmap: np.ndarray, feasible: np.ndarray | None) -> tuple[int, int, int]:
         """A uniformly random (k, row, col) of the primitive: feasible, and occupied for a grasp with the

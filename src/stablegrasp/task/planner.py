@@ -350,7 +350,7 @@ class TaskPlanner:
         pose = pose_of(d)
         if action.refused_ahead:
             self.log(f"  passed over {len(action.refused_ahead)} better actions the cell would refuse "
-                     f"(first: {action.refused_ahead[0]})")
+                     f"(first: {action.refused_ahead[0][1]})")
         name = Primitive(d.primitive).name.lower()
         why = ("the last grasp closed on nothing" if primitive is not None
                else f"entropy {action.entropy:.3f} vs threshold {self.agent.rule.threshold:.3f}")
