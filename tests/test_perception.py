@@ -230,6 +230,39 @@ def test_tracker_keeps_the_one_object_a_push_carried_beyond_the_gate():
     assert {d.id for d in pile.update(cans(0.12, 0.14, 0.3))[:2]}.isdisjoint({first[0].id, first[1].id})
 
 
+def test_a_stroke_carries_what_lies_in_its_path_to_just_beyond_its_end():
+    from stablegrasp.perception.tracking import AHEAD_M, Stroke
+
+    stroke = Stroke((0.0, 0.0), np.pi / 2, 0.1)  # along world +y
+    xy = np.array([[0.02, 0.05], [0.0, -0.01], [0.06, 0.05], [0.0, 0.2]])
+    carried = stroke.carried(xy)
+    # In its path, ahead of its start: carried to AHEAD_M beyond its end, keeping its offset across it.
+    np.testing.assert_allclose(carried[0], [0.02, 0.1 + AHEAD_M], atol=1e-12)
+    # Behind its start, beside its path, beyond its end: where they were.
+    np.testing.assert_allclose(carried[1:], xy[1:])
+    # Two in its path (a heap): where they end is anyone's guess, so nothing moves.
+    heap = np.array([[0.0, 0.03], [0.01, 0.06], [0.06, 0.05]])
+    np.testing.assert_allclose(stroke.carried(heap), heap)
+
+
+def test_tracker_looks_for_a_pushed_object_ahead_of_the_push():
+    from stablegrasp.perception.tracking import Stroke
+
+    def scene():
+        tracker = Tracker.for_push(0.1)
+        target, _ = tracker.update([Detection(0, "6", (0.0, 0.0), 100, 1e-3, 0.0),
+                                    Detection(1, "7", (-0.08, -0.05), 100, 1e-3, 0.0)])
+        return tracker, target
+
+    # A push from x = 0.03 along -x carries the "6" 10 cm on, where perception names it a "7"; the
+    # "7" beside the push's path is hidden now. Only the push says which of the two this one is.
+    after = [Detection(0, "7", (-0.1, 0.0), 100, 1e-3, 0.0)]
+    tracker, target = scene()
+    assert tracker.update(after, pushed=Stroke((0.03, 0.0), np.pi, 0.1))[0].id == target.id
+    tracker, target = scene()
+    assert tracker.update(after)[0].id != target.id
+
+
 def test_bench_perception_times_perception_apart_from_rendering(tmp_path):
     import json
 

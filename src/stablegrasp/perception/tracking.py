@@ -12,12 +12,19 @@ appears, within ``reach_m`` of each other, they are one object: it keeps its id.
 took an object away: the one gone is then the one taken, and the one new was under or behind it.
 Where several go and come at once (teeth in a pile) nothing tells them apart, and the new ones get
 new ids.
+
+The robot knows where it pushed: before matching, the one known object in the push's path
+(:class:`Stroke`) is moved to where the stroke would leave it, just ahead of its end, so that it is
+looked for where it went and not where it was (a block pushed 10 cm was otherwise paired with
+whatever perception saw nearer its old place). Where several lie in the path, nothing is moved: a
+stroke through a heap (teeth) leaves its objects anywhere from short of its end to beyond it, and
+one predicted place for all of them paired them by chance (development scenes, README "0.8.18").
 """
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -25,6 +32,31 @@ from scipy.optimize import linear_sum_assignment
 from stablegrasp.perception.detect import Detection
 
 CLASS_CHANGE_M = 0.03
+PATH_HALF_WIDTH_M = 0.035  # a pushed object's half-size (a 50 mm block) plus half the 2F-85's 22 mm finger
+AHEAD_M = 0.02  # a pushed object's centre ends about its half-size ahead of the finger's end
+
+
+@dataclass(frozen=True)
+class Stroke:
+    """A push's finger stroke on the work surface: ``length_m`` from ``start_xy`` (world metres) along
+    ``yaw`` (radians from world +x)."""
+
+    start_xy: tuple[float, float]
+    yaw: float
+    length_m: float
+
+    def carried(self, xy: np.ndarray) -> np.ndarray:
+        """Where the stroke leaves objects centred at ``xy`` (N, 2) world metres: the one in its path
+        (within PATH_HALF_WIDTH_M of its line, from its start to AHEAD_M beyond its end) ends AHEAD_M
+        beyond the end; the others stay, and so do all where several are in the path."""
+        along_xy = np.array([np.cos(self.yaw), np.sin(self.yaw)])
+        offset = np.asarray(xy, float).reshape(-1, 2) - np.asarray(self.start_xy)
+        along, across = offset @ along_xy, offset @ np.array([-along_xy[1], along_xy[0]])
+        end = self.length_m + AHEAD_M
+        in_path = (np.abs(across) < PATH_HALF_WIDTH_M) & (along >= 0.0) & (along < end)
+        if in_path.sum() != 1:
+            return np.asarray(xy, float).reshape(-1, 2)
+        return np.where(in_path[:, None], offset + (end - along)[:, None] * along_xy, offset) + self.start_xy
 
 
 def match(a_xy: np.ndarray, b_xy: np.ndarray, gate_m: float, extra: np.ndarray | None = None) -> list[tuple[int, int]]:
@@ -57,17 +89,20 @@ class Tracker:
         can pushed 13 cm by a 10 cm stroke) another stroke beyond."""
         return cls(gate_m=stroke_m + 0.03, reach_m=2 * stroke_m + 0.03)
 
-    def update(self, detections: Sequence[Detection], taken: bool = False) -> list[Detection]:
+    def update(self, detections: Sequence[Detection], taken: bool = False,
+               pushed: Stroke | None = None) -> list[Detection]:
         """The detections of a new image with the ids of the objects they continue; ``taken``: an
-        object was taken off the work surface since the last image."""
+        object was taken off the work surface since the last image; ``pushed``: the push made since."""
         old = self._known
-        pairs = match(np.array([d.center_xy for d in old]).reshape(-1, 2),
-                      np.array([d.center_xy for d in detections]).reshape(-1, 2), self.gate_m,
+        old_xy = np.array([d.center_xy for d in old]).reshape(-1, 2)
+        if pushed is not None:
+            old_xy = pushed.carried(old_xy)
+        pairs = match(old_xy, np.array([d.center_xy for d in detections]).reshape(-1, 2), self.gate_m,
                       self.pair_cost(old, detections))
         gone = sorted(set(range(len(old))) - {i for i, _ in pairs})
         new = sorted(set(range(len(detections))) - {j for _, j in pairs})
         if not taken and len(gone) == 1 and len(new) == 1 and np.hypot(
-                *np.subtract(old[gone[0]].center_xy, detections[new[0]].center_xy)) < self.reach_m:
+                *np.subtract(old_xy[gone[0]], detections[new[0]].center_xy)) < self.reach_m:
             pairs.append((gone[0], new[0]))
         ids = {j: old[i].id for i, j in pairs}
         tracked = []
@@ -75,7 +110,7 @@ class Tracker:
             if k not in ids:
                 ids[k] = self._next_id
                 self._next_id += 1
-            tracked.append(dataclasses.replace(d, id=ids[k]))
+            tracked.append(replace(d, id=ids[k]))
         self._known = tracked
         self._next_id = max([self._next_id, *(d.id + 1 for d in tracked)])
         return tracked

@@ -16,7 +16,9 @@ it never reads ground truth. Per target, within the set's action budget:
    target is gone from the work surface: the side camera no longer sees it, and the wrist camera,
    looking again, no longer sees its core where it stood (a core it saw empty before the grasp
    shows nothing leave, so a grasp beside a lost target's last place never counts); otherwise the target's new centre comes
-   from the side camera (tracked ids). A target the side camera no longer sees is looked for at its last place,
+   from the side camera (tracked ids; after a push, the one object in its path is looked for ahead
+   of it, :class:`~stablegrasp.perception.tracking.Stroke`). A target the side camera no longer sees is
+   looked for at its last place,
    and the attempt ends when the heightmap shows nothing there either. A class target
    (``run(target_class=CLASS)``) asks for any object of the class: a grasp that holds something counts
    when perception's counts from the look before it to the look after say it took one of the class
@@ -47,7 +49,7 @@ from stablegrasp.geometry.action import action_pose
 from stablegrasp.geometry.feasibility import action_mask
 from stablegrasp.geometry.heightmap import HeightmapGrid, SurfaceBounds
 from stablegrasp.perception.detect import Detection
-from stablegrasp.perception.tracking import Tracker
+from stablegrasp.perception.tracking import Stroke, Tracker
 from stablegrasp.policy.agent import Action, Agent
 from stablegrasp.policy.repeat import RepeatGuard
 from stablegrasp.policy.selection import OCCUPIED_M, Decision, occupied_cells
@@ -183,10 +185,10 @@ class TaskPlanner:
         self.seen: list[Detection] = []  # the last look's detections
         self.steps = 0  # actions over all targets
 
-    def look(self, taken: bool = False) -> list[Detection]:
+    def look(self, taken: bool = False, pushed: Stroke | None = None) -> list[Detection]:
         """What the side camera sees now, tracked (kept as ``seen``); ``taken``: a grasp took an object
-        away since the last look."""
-        self.seen = self.tracker.update(self.cell.look(), taken)
+        away since the last look; ``pushed``: the push made since."""
+        self.seen = self.tracker.update(self.cell.look(), taken, pushed)
         return self.seen
 
     def order(self, detections: Sequence[Detection], target_class: str | None = None,
@@ -260,7 +262,9 @@ class TaskPlanner:
             guard.tried(xy, heightmap, decision, refused=record.refused is not None, missed=record.missed)
             if record.holding:
                 self.cell.place_held()
-            detections = self.look(taken=record.holding)
+            stroke = (Stroke(record.pose[:2], record.pose[3], self.cfg.primitive.push_length_m)
+                      if record.primitive == "push" and record.executed else None)
+            detections = self.look(taken=record.holding, pushed=stroke)
             seen = _tracked(detections, pursued)
             if record.holding:
                 # Any object of a class target's class will do, and perception's counts say whether the
