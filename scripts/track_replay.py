@@ -13,7 +13,8 @@ is measured on the same looks in seconds, not by rerunning the demo.
 
 ``replay`` takes each pair of consecutive looks at which the target was seen at the first (a
 detection within ``SEEN_MM`` of the simulated target), gives the target's id to that detection, and
-asks a fresh tracker (the planner's gates) to carry the ids to the second look. Outcomes:
+asks a fresh tracker (the planner's gates, told of the push recorded between the two looks, as the
+planner tells its own) to carry the ids to the second look. Outcomes:
 ``kept`` (the id is on the detection of the target), ``moved_to_neighbour`` (on another detection),
 ``dropped`` (on none; the planner then looks at the target's last place) where the target is seen at
 the second look; where it is not (taken, or hidden), ``ended`` (on none) or ``false_continuation``
@@ -40,6 +41,7 @@ def record(objects: str, seed: int, policy: str, out: Path, view: str = "side") 
     from demo_true_centre import demo_pursuit  # this folder's: the demo's planner on one scene
 
     from stablegrasp.perception.detect import Detection
+    from stablegrasp.perception.tracking import Stroke
     from stablegrasp.task.planner import TaskPlanner
 
     looks: list[dict] = []
@@ -52,7 +54,7 @@ def record(objects: str, seed: int, policy: str, out: Path, view: str = "side") 
             acted[0] = {"primitive": step.primitive, "pose": list(step.pose), "executed": step.executed}
             return step, decision
 
-        def look(self, taken: bool = False) -> list[Detection]:
+        def look(self, taken: bool = False, pushed: Stroke | None = None) -> list[Detection]:
             seen = self.cell.look()
             looks.append({"taken": taken, "action": acted[0],
                           "detections": [{"class": d.class_name, "xy": list(d.center_xy), "pixels": d.pixel_mask_area,
@@ -61,7 +63,7 @@ def record(objects: str, seed: int, policy: str, out: Path, view: str = "side") 
                                     for o in self.cell.sim.objects()]})
             crops.extend(d.crop for d in seen if d.crop is not None)
             acted[0] = None
-            return self.tracker.update(seen, taken)
+            return self.tracker.update(seen, taken, pushed)
 
     sim, planner, target, _, true_id = demo_pursuit(objects, seed, policy, Recorder, view)
     report = planner.pursue(target)
@@ -77,7 +79,7 @@ def replay(folder: Path, make_tracker=None, seeds=None) -> dict:
     ``Tracker.for_push``). The detections carry their recorded crops."""
     from stablegrasp.config import load_config
     from stablegrasp.perception.detect import Detection
-    from stablegrasp.perception.tracking import Tracker
+    from stablegrasp.perception.tracking import Stroke, Tracker
 
     make_tracker = make_tracker or Tracker.for_push
 
@@ -116,7 +118,10 @@ def replay(folder: Path, make_tracker=None, seeds=None) -> dict:
             tracker = make_tracker(stroke)
             tracked = tracker.update(first)
             track = tracked[k].id
-            second = tracker.update(detections(n + 1), after["taken"])
+            act = after.get("action")  # the push the planner tells its tracker of, as recorded
+            pushed = (Stroke((act["pose"][0], act["pose"][1]), act["pose"][3], stroke)
+                      if act and act["primitive"] == "push" and act["executed"] else None)
+            second = tracker.update(detections(n + 1), after["taken"], pushed)
             j = target_at(after, second)
             on = next((i for i, d in enumerate(second) if d.id == track), None)
             if j is not None:
