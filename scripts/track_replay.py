@@ -79,7 +79,8 @@ def replay(folder: Path, make_tracker=None, seeds=None) -> dict:
     ``Tracker.for_push``). The detections carry their recorded crops."""
     from stablegrasp.config import load_config
     from stablegrasp.perception.detect import Detection
-    from stablegrasp.perception.tracking import Stroke, Tracker
+    from stablegrasp.perception.tracking import Tracker
+    from stablegrasp.task.planner import push_stroke
 
     make_tracker = make_tracker or Tracker.for_push
 
@@ -119,8 +120,7 @@ def replay(folder: Path, make_tracker=None, seeds=None) -> dict:
             tracked = tracker.update(first)
             track = tracked[k].id
             act = after.get("action")  # the push the planner tells its tracker of, as recorded
-            pushed = (Stroke((act["pose"][0], act["pose"][1]), act["pose"][3], stroke)
-                      if act and act["primitive"] == "push" and act["executed"] else None)
+            pushed = push_stroke(act["primitive"], act["pose"], act["executed"], stroke) if act else None
             second = tracker.update(detections(n + 1), after["taken"], pushed)
             j = target_at(after, second)
             on = next((i for i, d in enumerate(second) if d.id == track), None)

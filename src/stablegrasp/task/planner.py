@@ -148,6 +148,14 @@ def took_one_of(before: Sequence[Detection], after: Sequence[Detection], class_n
     return True if mine > others else None
 
 
+def push_stroke(primitive: str, pose: Sequence[float], executed: bool, length_m: float) -> Stroke | None:
+    """The finger stroke of a step (``StepRecord``'s primitive name, pose x, y, z metres and yaw radians,
+    whether it ran) for the tracker: an executed push's, of ``length_m``; None for any other step."""
+    if primitive != Primitive.PUSH.name.lower() or not executed:
+        return None
+    return Stroke((pose[0], pose[1]), pose[3], length_m)
+
+
 def _tracked(detections: Sequence[Detection], pursued: int) -> Detection | None:
     """The detection of object ``pursued``, or None."""
     return next((d for d in detections if d.id == pursued), None)
@@ -262,8 +270,7 @@ class TaskPlanner:
             guard.tried(xy, heightmap, decision, refused=record.refused is not None, missed=record.missed)
             if record.holding:
                 self.cell.place_held()
-            stroke = (Stroke(record.pose[:2], record.pose[3], self.cfg.primitive.push_length_m)
-                      if record.primitive == "push" and record.executed else None)
+            stroke = push_stroke(record.primitive, record.pose, record.executed, self.cfg.primitive.push_length_m)
             detections = self.look(taken=record.holding, pushed=stroke)
             seen = _tracked(detections, pursued)
             if record.holding:
