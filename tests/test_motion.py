@@ -7,7 +7,7 @@ import pytest
 import trimesh
 
 from stablegrasp.config import load_config
-from stablegrasp.planning.motion import RECHECK_STEP, plan_joint_path, plan_pose_path
+from stablegrasp.planning.motion import RECHECK_STEP, START_CONTACT_M, plan_joint_path, plan_pose_path
 from stablegrasp.planning.timing import JointLimits, time_parameterize
 from stablegrasp.planning.validity import CollisionChecker
 from stablegrasp.world.objects.convex import to_mesh
@@ -69,6 +69,25 @@ def test_plans_around_the_pillar_and_rechecks_finely(cell, run):
     # The timed motion stays on the checked segments, so it is collision-free without padding too
     # (with padding it may graze the margin, as above).
     assert bare.path_valid(traj.positions, RECHECK_STEP / 4)
+
+
+def test_a_start_touching_a_part_is_left_no_deeper_and_a_start_inside_it_is_refused(cell):
+    # The fingers' spring links come down onto the pillar's top (0.35 m) with the tool at 0.2885 m.
+    checker = CollisionChecker(cell.model, cell.data)
+    goal = _ik(cell, 0.0, 0.25, 0.12)
+    touching, inside = _ik(cell, 0.05, 0.0, 0.2875), _ik(cell, 0.05, 0.0, 0.283)
+    depths = [-dist for _, _, dist in checker.colliding_pairs(touching)]
+    assert depths and max(depths) < START_CONTACT_M  # about 0.9 mm deep
+    assert max(-dist for _, _, dist in checker.colliding_pairs(inside)) > START_CONTACT_M
+    path = plan_joint_path(checker, touching, goal, timeout=5.0)
+    assert path is not None
+    np.testing.assert_allclose(path.waypoints[0], touching)
+    for a, b in zip(path.waypoints[:-1], path.waypoints[1:]):
+        for t in np.linspace(0.0, 1.0, 50):
+            assert checker.touching_environment(a + (b - a) * t, START_CONTACT_M) is not None
+    assert checker.is_valid(path.waypoints[-1])  # the tolerance ends with the plan
+    assert not checker.is_valid(touching)
+    assert plan_joint_path(checker, inside, goal, timeout=1.0) is None
 
 
 def test_pose_goal_reaches_the_pose(cell):

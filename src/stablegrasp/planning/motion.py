@@ -36,6 +36,10 @@ PLANNER_STEP = 0.02  # collision-check spacing of OMPL's motion validator (L2, r
 # (tests/test_motion.py, STABLEGRASP_MOTION_RUNS=200): with L-infinity steps 2 of 200 plans around
 # a pillar failed that promise.
 RECHECK_STEP = 0.005
+# A start may touch the environment this deep (metres), and the plan may go on touching those same
+# geoms no deeper: a part knocked against the arm's base would otherwise make every configuration
+# invalid, and a plan from there impossible (MoveIt fixes such a start state before it plans).
+START_CONTACT_M = 0.002
 
 
 @dataclass(frozen=True)
@@ -62,12 +66,28 @@ def plan_joint_path(
     """A collision-free path from ``q_start`` to ``q_goal``, or None when none was found in time.
 
     ``checker`` holds the scene (call its ``sync`` first when objects moved). ``timeout`` bounds the
-    search in seconds. A start or goal in collision returns None at once. A straight joint-space move
-    that passes the fine check is returned as it is; otherwise RRT-Connect searches.
+    search in seconds. A start that touches the environment up to ``START_CONTACT_M`` deep is planned
+    from with those contacts tolerated to that depth; a start or goal in collision otherwise returns
+    None at once. A straight joint-space move that passes the fine check is returned as it is;
+    otherwise RRT-Connect searches.
     """
     t0 = time.perf_counter()
     q_start, q_goal = np.asarray(q_start, dtype=float), np.asarray(q_goal, dtype=float)
-    if not (checker.is_valid(q_start) and checker.is_valid(q_goal)):
+    touching: set[tuple[int, int]] | None = set()
+    if not checker.is_valid(q_start):
+        touching = checker.touching_environment(q_start, START_CONTACT_M)
+        if touching is None:
+            return None
+    with checker.tolerating(touching, START_CONTACT_M):
+        return _plan(checker, q_start, q_goal, t0, timeout, limits)
+
+
+def _plan(
+    checker: CollisionChecker, q_start: np.ndarray, q_goal: np.ndarray, t0: float, timeout: float,
+    limits: JointLimits | None,
+) -> Path | None:
+    """plan_joint_path from a start the checker now passes; ``t0``: perf_counter at the call."""
+    if not checker.is_valid(q_goal):
         return None
     if checker.segment_valid(q_start, q_goal, RECHECK_STEP):
         waypoints = np.stack([q_start, q_goal])

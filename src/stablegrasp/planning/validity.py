@@ -17,12 +17,17 @@ Which contacts count (MoveIt's "allowed collision matrix", derived from the kine
 
 A held object can be *attached*: its geoms then move rigidly with the last link, belong to the arm
 and are tested against the environment.
+
+A start that already touches the environment (a part knocked against a link) can be *tolerated*
+(:meth:`CollisionChecker.tolerating`): those arm-environment pairs count only deeper than a given
+depth, as MoveIt's start-state fix lets a plan leave a start in contact.
 """
 
 from __future__ import annotations
 
 import copy
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 
 import mujoco
 import numpy as np
@@ -73,6 +78,8 @@ class CollisionChecker:
         self._attached: dict[int, np.ndarray] = {}  # geom id -> its pose in the last link's frame
         self._last_link_body = int(self.model.jnt_bodyid[joints[-1]])
         self._always: set[tuple[int, int]] = set()
+        self._tolerated: set[tuple[int, int]] = set()  # geom pairs, smaller id first
+        self._tolerated_depth = 0.0  # metres of penetration the tolerated pairs may reach
         self._set_collision_bits()
         self.sync(data)
         self._always = self._always_in_contact(samples=200)
@@ -175,7 +182,35 @@ class CollisionChecker:
         geoms = d.contact.geom[: d.ncon]
         counted = self._counts[geoms[:, 0], geoms[:, 1]]
         dist = d.contact.dist[: d.ncon]
-        return [(int(a), int(b), float(c)) for (a, b), c in zip(geoms[counted], dist[counted])]
+        return [
+            (int(a), int(b), float(c))
+            for (a, b), c in zip(geoms[counted], dist[counted])
+            if c < -self._tolerated_depth or (min(a, b), max(a, b)) not in self._tolerated
+        ]
+
+    def touching_environment(self, q: np.ndarray, depth: float) -> set[tuple[int, int]] | None:
+        """The arm-environment geom pairs in contact at joints ``q``, when every counted contact there
+        is such a pair no deeper than ``depth`` metres; None when any is deeper, or is the arm
+        touching itself, or ``q`` is outside the joint limits."""
+        q = np.asarray(q, dtype=float)
+        if not self.in_bounds(q):
+            return None
+        self._collide(q)
+        pairs = set()
+        for a, b, dist in self._counted():
+            if dist < -depth or (self._geom_link[a] >= 0) == (self._geom_link[b] >= 0):
+                return None
+            pairs.add((min(a, b), max(a, b)))
+        return pairs
+
+    @contextmanager
+    def tolerating(self, pairs: set[tuple[int, int]], depth: float) -> Iterator[None]:
+        """Within the block, contacts of these geom pairs count only deeper than ``depth`` metres."""
+        self._tolerated, self._tolerated_depth = set(pairs), float(depth)
+        try:
+            yield
+        finally:
+            self._tolerated, self._tolerated_depth = set(), 0.0
 
     def in_bounds(self, q: np.ndarray) -> bool:
         return bool(((q >= self.lower) & (q <= self.upper)).all())
@@ -190,7 +225,9 @@ class CollisionChecker:
         if d.ncon == 0:
             return True
         geoms = d.contact.geom[: d.ncon]
-        return not self._counts[geoms[:, 0], geoms[:, 1]].any()
+        if not self._counts[geoms[:, 0], geoms[:, 1]].any():
+            return True
+        return bool(self._tolerated) and not self._counted()
 
     def segment_valid(self, q0: np.ndarray, q1: np.ndarray, max_step: float) -> bool:
         """Every configuration on the straight joint-space segment, at most ``max_step`` rad apart in
