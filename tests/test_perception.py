@@ -207,6 +207,26 @@ def test_tracker_keeps_an_id_when_perception_renames_the_class():
     assert third[1].id == cap.id and third[0].id != cap.id
 
 
+def test_a_track_is_named_by_the_class_most_of_its_looks_gave_it():
+    tracker = Tracker(gate_m=0.05)
+
+    def look(name):
+        (block,) = tracker.update([Detection(0, name, (0.0, 0.0), 100, 1e-3, 0.0)])
+        return block.class_name
+
+    # Turned onto another face, the "3" is seen as a "5" once: a tie keeps the name given first ...
+    assert [look("3"), look("5")] == ["3", "3"]
+    # ... the name given most wins, whichever came first, and a tie again goes to the first.
+    assert [look("5"), look("3"), look("5")] == ["5", "3", "5"]
+    assert tracker.voted_class(0) == "5"
+    # A neighbour within CLASS_CHANGE_M as near puts the match in doubt (in a pile of teeth a track can
+    # pass to a neighbour): the votes start again from that look's name.
+    beside = Detection(1, "7", (0.04, 0.0), 100, 1e-3, 0.0)
+    block, _ = tracker.update([Detection(0, "3", (0.015, 0.0), 100, 1e-3, 0.0), beside])
+    assert block.class_name == "3" and tracker.voted_class(block.id) == "3"
+    assert look("5") == "3"
+
+
 def test_tracker_keeps_the_one_object_a_push_carried_beyond_the_gate():
     def cans(*xs):
         return [Detection(k, "can", (x, 0.0), 100, 1e-3, 0.0) for k, x in enumerate(xs)]

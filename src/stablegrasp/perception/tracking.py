@@ -4,7 +4,11 @@ Objects move only when the robot acts on them, so a detection keeps the id of th
 nearest to it (an optimal one-to-one assignment, within ``gate_m``); a new object gets a new id.
 Perception sometimes names an object's class differently from one image to the next (a block seen on
 another face, a tooth turned over), so a change of class does not break the track; it costs
-``CLASS_CHANGE_M`` of distance, so that a detection of the same class wins when there is one.
+``CLASS_CHANGE_M`` of distance, so that a detection of the same class wins when there is one. What the
+tracker returns names each object by its track's vote: the class perception gave it in most of its
+looks since the last match in doubt (another detection within ``CLASS_CHANGE_M`` as near), the one
+given first where two tie. A block a push turned onto another face keeps the name of its earlier
+looks; in a pile of teeth, where a track can pass to a neighbour, each look's own name stands.
 
 A push can carry an object farther than the gate (a can rolls on after the finger stops) or leave it
 renamed beyond it. When, after that, exactly one known object is gone and exactly one new one
@@ -23,6 +27,7 @@ one predicted place for all of them paired them by chance (development scenes, R
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -79,7 +84,9 @@ class Tracker:
     def __init__(self, gate_m: float = 0.05, reach_m: float | None = None) -> None:
         self.gate_m = gate_m
         self.reach_m = gate_m if reach_m is None else reach_m
-        self._known: list[Detection] = []
+        self._known: list[Detection] = []  # the last image's detections with their ids, as perception named them
+        self._looks: dict[int, Counter[str]] = {}  # per id, since its last doubtful match: how often
+        # perception gave each class, first given first
         self._next_id = 0
 
     @classmethod
@@ -91,8 +98,9 @@ class Tracker:
 
     def update(self, detections: Sequence[Detection], taken: bool = False,
                pushed: Stroke | None = None) -> list[Detection]:
-        """The detections of a new image with the ids of the objects they continue; ``taken``: an
-        object was taken off the work surface since the last image; ``pushed``: the push made since."""
+        """The detections of a new image with the ids of the objects they continue, each named by its
+        track's vote; ``taken``: an object was taken off the work surface since the last image;
+        ``pushed``: the push made since."""
         old = self._known
         old_xy = np.array([d.center_xy for d in old]).reshape(-1, 2)
         if pushed is not None:
@@ -105,6 +113,8 @@ class Tracker:
                 *np.subtract(old_xy[gone[0]], detections[new[0]].center_xy)) < self.reach_m:
             pairs.append((gone[0], new[0]))
         ids = {j: old[i].id for i, j in pairs}
+        new_xy = np.array([d.center_xy for d in detections]).reshape(-1, 2)
+        doubtful = {j for i, j in pairs if not self._clear(old_xy[i], new_xy, j)}
         tracked = []
         for k, d in enumerate(detections):
             if k not in ids:
@@ -113,7 +123,25 @@ class Tracker:
             tracked.append(replace(d, id=ids[k]))
         self._known = tracked
         self._next_id = max([self._next_id, *(d.id + 1 for d in tracked)])
-        return tracked
+        for k, d in enumerate(tracked):
+            if k in doubtful:
+                self._looks[d.id] = Counter()
+            self._looks.setdefault(d.id, Counter())[d.class_name] += 1
+        return [replace(d, class_name=self.voted_class(d.id)) for d in tracked]
+
+    @staticmethod
+    def _clear(was_xy: np.ndarray, xy: np.ndarray, given: int) -> bool:
+        """Whether the detection ``given`` of ``xy`` (M, 2) continues the object last at ``was_xy`` beyond
+        doubt: every other detection lies at least CLASS_CHANGE_M farther from it, so that no class
+        perception gave could have decided the match."""
+        distance = np.linalg.norm(xy - was_xy, axis=1)
+        return bool(np.all(np.delete(distance, given) >= distance[given] + CLASS_CHANGE_M))
+
+    def voted_class(self, object_id: int) -> str:
+        """The class perception gave object ``object_id`` in most of its looks since its last doubtful
+        match; of a tie, the first given."""
+        looks = self._looks[object_id]
+        return max(looks, key=looks.__getitem__)  # max keeps the first of equals, in the order first given
 
     def pair_cost(self, old: Sequence[Detection], new: Sequence[Detection]) -> np.ndarray:
         """What pairing each known object with each new detection costs beyond their distance,
