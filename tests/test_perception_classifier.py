@@ -62,6 +62,32 @@ def test_predict_chooses_only_among_the_allowed_classes():
     assert clf.predict(crops[:0], []) == []
 
 
+class _Rows(CropNet):
+    """Scores by where the mask lies: unsure of "incisor" when in the top rows (60%), sure of "molar"
+    when in the bottom rows (99%)."""
+
+    def forward(self, crops: torch.Tensor) -> torch.Tensor:
+        mask = crops[:, 3].float() / 255.0
+        top, bottom = mask[:, : CROP_PX // 2].mean(dim=(1, 2)), mask[:, CROP_PX // 2:].mean(dim=(1, 2))
+        return torch.stack([0.405 * 2 * top, 4.6 * 2 * bottom], dim=1)
+
+
+def test_an_unsure_side_crop_of_teeth_is_looked_at_in_the_mirror_too():
+    crops = np.zeros((1, 4, CROP_PX, CROP_PX), np.uint8)
+    crops[0, 3, : CROP_PX // 2] = 255  # the mask in the top rows: 60% "incisor"
+    allowed = [{"incisor", "molar"}]
+
+    def named(object_set: str, view: str) -> list[str]:
+        return Classifier(object_set, ("incisor", "molar"), 0.05, _Rows(2), {}, view).predict(crops, allowed)
+
+    # Mirrored across world y (rows reversed) it is 99% "molar": the two views together say molar ...
+    assert named("teeth", "side") == ["molar"]
+    # ... but only for a set whose classes hold their mirror images, and only from the side camera,
+    # which stands in the mirror's plane.
+    assert named("blocks", "side") == ["incisor"]
+    assert named("teeth", "wrist") == ["incisor"]
+
+
 def test_fit_tells_two_kinds_of_crop_apart_under_randomised_light():
     rng = np.random.default_rng(0)
     n = 160

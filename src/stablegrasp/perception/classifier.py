@@ -14,6 +14,14 @@ them apart, so a CNN looks at each instance the colour-and-shape stage found:
 - **Training** (:func:`fit`, run by ``stablegrasp train-perception``): crops of simulator renders,
   labelled by matching each instance to the simulated object under it, with photometric domain
   randomisation (brightness, per-channel gain, contrast, sensor noise) and shifts of a few pixels.
+- **A second look in the mirror** (side view, sets in ``MIRRORED_SETS``): the side camera stands in
+  the plane world y = 0 and lights the scene from there, so a crop mirrored across world y (its rows
+  reversed) is the view of the mirrored object at the mirrored place; where a set's every class holds
+  its own mirror image (a left and a right molar are both molars), the mirrored crop is another view
+  of the same class. A crop whose likeliest class is less likely than ``MIRROR_BELOW`` is classified
+  mirrored too, and its class is the likeliest of the two views' summed log-probabilities. On teeth's
+  development scenes (seeds 1000-1099) this named 95.1% of the teeth right against 94.7%, mirroring 8%
+  of the crops; at 0.9 it named as many, mirroring 13%.
 
 One classifier serves one camera's view (``interfaces.CAMERA_VIEWS``): the side camera's oblique
 image under the simulator's headlight, or the wrist camera's overview, straight down under the
@@ -48,6 +56,8 @@ WIDTH = 16  # channels of the first block; each later block doubles them
 FORMAT = "stablegrasp-perception-1"
 SHIPPED_NAMES = {"side": "perception.pt", "wrist": "perception_wrist.pt"}
 SHIFT_PX = 3  # training shifts crops by up to this many pixels (the instance centre's error)
+MIRRORED_SETS = frozenset({"teeth"})  # sets whose every class holds its mirror image
+MIRROR_BELOW = 0.8  # probability of the likeliest class below which a side crop is also classified mirrored
 
 
 def instance_crop(rgb: np.ndarray, pixels: tuple[np.ndarray, np.ndarray], intrinsics: Intrinsics,
@@ -109,12 +119,20 @@ class Classifier:
         # Channels-last runs the small convolutions about three times as fast on a CPU (documented
         # for Module.to; torch's type stubs lack the argument).
         self.net.eval().to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+        keep = np.array([[name in a for name in self.classes] for a in allowed])
+        log_p = self._log_probabilities(crops, keep)
+        if self.view == "side" and self.object_set in MIRRORED_SETS:
+            unsure = np.nonzero(np.exp(log_p.max(axis=1)) < MIRROR_BELOW)[0]
+            if len(unsure):
+                log_p[unsure] += self._log_probabilities(crops[unsure][:, :, ::-1, :], keep[unsure])
+        return [str(n) for n in np.array(self.classes)[np.argmax(log_p, axis=1)]]
+
+    def _log_probabilities(self, crops: np.ndarray, keep: np.ndarray) -> np.ndarray:
+        """(N, classes) log-probabilities of the classes ``keep`` (N, classes) allows, -inf elsewhere."""
         with torch.inference_mode():
             x = torch.from_numpy(np.ascontiguousarray(crops)).contiguous(memory_format=torch.channels_last)
-            scores = self.net(x).numpy()
-        names = np.array(self.classes)
-        keep = np.array([[name in a for name in self.classes] for a in allowed])
-        return [str(n) for n in names[np.argmax(np.where(keep, scores, -np.inf), axis=1)]]
+            scores = self.net(x).masked_fill(torch.from_numpy(~keep), -torch.inf)
+            return torch.log_softmax(scores, dim=1).numpy()
 
     def save(self, path: Path) -> None:
         """Write the weights file atomically."""
