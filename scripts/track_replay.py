@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -37,9 +38,38 @@ SEEN_MM = 10.0  # a detection this near the simulated target is the target
 FAR_MM = 30.0  # a target carried this far is carried past its neighbours (teeth lie 10-40 mm apart)
 
 
-def record(objects: str, seed: int, policy: str, out: Path, view: str = "side") -> None:
-    from demo_true_centre import demo_pursuit  # this folder's: the demo's planner on one scene
+class Pursuit(NamedTuple):
+    """The demo's planner on one scene, before it pursues: the simulator, the planner, the target
+    perception chose first (the demo's default order), and the id of the simulated object nearest
+    the target's centre."""
 
+    sim: Any
+    planner: Any
+    target: Any
+    true_id: int
+
+
+def demo_pursuit(objects: str, seed: int, policy: str, planner_class: type, view: str = "side") -> Pursuit:
+    """A :class:`Pursuit` with the demo's task planner of class ``planner_class`` (a TaskPlanner),
+    perceiving as the demo's ``--view`` does."""
+    from stablegrasp.config import load_config
+    from stablegrasp.policy.agent import Agent, resolve_policy
+    from stablegrasp.task.sim_workcell import SimWorkcell
+    from stablegrasp.world.scenes import make_scene
+    from stablegrasp.world.sim import SimCell
+
+    cfg = load_config(objects)
+    agent = Agent.load(resolve_policy(policy, cfg.name, "ours"), cfg)
+    sim = SimCell(cfg, render_side=True)
+    cell = SimWorkcell(sim, make_scene(cfg, seed, "clutter"), view=view)
+    planner = planner_class(cell, agent, cfg, log=lambda _: None)
+    at_start = sim.objects()
+    target = planner.order(planner.look())[0]
+    true_id = at_start[int(np.argmin([np.hypot(*(o.pose[:2, 3] - target.center_xy)) for o in at_start]))].id
+    return Pursuit(sim, planner, target, true_id)
+
+
+def record(objects: str, seed: int, policy: str, out: Path, view: str = "side") -> None:
     from stablegrasp.perception.detect import Detection
     from stablegrasp.perception.tracking import Stroke
     from stablegrasp.task.planner import TaskPlanner
@@ -65,7 +95,7 @@ def record(objects: str, seed: int, policy: str, out: Path, view: str = "side") 
             acted[0] = None
             return self.tracker.update(seen, taken, pushed)
 
-    sim, planner, target, _, true_id = demo_pursuit(objects, seed, policy, Recorder, view)
+    sim, planner, target, true_id = demo_pursuit(objects, seed, policy, Recorder, view)
     report = planner.pursue(target)
     (out / f"looks_{seed}.json").write_text(json.dumps({
         "objects": objects, "seed": seed, "view": view, "target_id": true_id, "claimed": report.success,
