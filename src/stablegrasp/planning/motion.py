@@ -73,11 +73,9 @@ def plan_joint_path(
     """
     t0 = time.perf_counter()
     q_start, q_goal = np.asarray(q_start, dtype=float), np.asarray(q_goal, dtype=float)
-    touching: set[tuple[int, int]] | None = set()
-    if not checker.is_valid(q_start):
-        touching = checker.touching_environment(q_start, START_CONTACT_M)
-        if touching is None:
-            return None
+    touching = set() if checker.is_valid(q_start) else checker.touching_environment(q_start, START_CONTACT_M)
+    if touching is None:
+        return None
     with checker.tolerating(touching, START_CONTACT_M):
         return _plan(checker, q_start, q_goal, t0, timeout, limits)
 
