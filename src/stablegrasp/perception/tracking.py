@@ -6,9 +6,10 @@ Perception sometimes names an object's class differently from one image to the n
 another face, a tooth turned over), so a change of class does not break the track; it costs
 ``CLASS_CHANGE_M`` of distance, so that a detection of the same class wins when there is one. What the
 tracker returns names each object by its track's vote: the class perception gave it in most of its
-looks since the last match in doubt (another detection within ``CLASS_CHANGE_M`` as near), the one
-given first where two tie. A block a push turned onto another face keeps the name of its earlier
-looks; in a pile of teeth, where a track can pass to a neighbour, each look's own name stands.
+looks since the last match in doubt (another detection less than ``CLASS_CHANGE_M`` farther than the
+one matched), the one given first where two tie. A block a push turned onto another face keeps the
+name of its earlier looks; in a pile of teeth, where a track can pass to a neighbour, each look's own
+name stands.
 
 A push can carry an object farther than the gate (a can rolls on after the finger stops) or leave it
 renamed beyond it. When, after that, exactly one known object is gone and exactly one new one
