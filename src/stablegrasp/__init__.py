@@ -7,7 +7,7 @@ Importing the package registers one Gymnasium env per object set, ``stablegrasp/
 (:data:`ENV_IDS`; :mod:`stablegrasp.gym`).
 """
 
-__version__ = "0.8.18"
+__version__ = "0.8.19"
 
 import gymnasium
 
