@@ -88,6 +88,10 @@ def test_a_start_touching_a_part_is_left_no_deeper_and_a_start_inside_it_is_refu
     assert checker.is_valid(path.waypoints[-1])  # the tolerance ends with the plan
     assert not checker.is_valid(touching)
     assert plan_joint_path(checker, inside, goal, timeout=1.0) is None
+    # A tool pose touching the part as the start does (turned about the tool's axis) is reached too.
+    turned = top_down_pose(0.05, 0.0, 0.2875, 0.05)  # 1.4 mm deep
+    assert not checker.is_valid(cell.arm.kin.ik(turned, touching))
+    assert plan_pose_path(checker, touching, turned, cell.arm.kin.ik, timeout=5.0) is not None
 
 
 def test_pose_goal_reaches_the_pose(cell):

@@ -135,13 +135,13 @@ def plan_pose_path(
     """A path that ends with the tool at ``world_T_tcp`` (4x4, world frame).
 
     ``ik(pose, q_seed) -> q or None`` is the cell's inverse kinematics. It is tried from the start
-    joints and from each of ``ik_seeds``; distinct collision-free solutions are planned to, nearest
-    first.
+    joints and from each of ``ik_seeds``; distinct solutions are planned to, nearest first
+    (:func:`plan_joint_path` refuses those in collision, with the start's contacts tolerated).
     """
     solutions: list[np.ndarray] = []
     for q_seed in [np.asarray(q_start, dtype=float), *ik_seeds]:
         q = ik(world_T_tcp, q_seed)
-        if q is None or not checker.is_valid(q):
+        if q is None:
             continue
         if all(np.max(np.abs(q - s)) > 1e-3 for s in solutions):
             solutions.append(np.asarray(q, dtype=float))
