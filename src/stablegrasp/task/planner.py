@@ -22,7 +22,9 @@ it never reads ground truth. Per target, within the set's action budget:
    and the attempt ends when the heightmap shows nothing there either. A class target
    (``run(target_class=CLASS)``) asks for any object of the class: a grasp that holds something counts
    when perception's counts from the look before it to the look after say it took one of the class
-   (:func:`took_one_of`; where they cannot tell, when it took the one pursued, as above), and where
+   (:func:`took_one_of`, each object counted under its track's vote,
+   :class:`~stablegrasp.perception.tracking.Tracker`; where they cannot tell, when it took the one
+   pursued, as above), and where
    perception loses the one pursued, the object of its class
    nearest its last place stands in (a push in a pile of teeth leaves no way to tell which tooth was
    the one chosen; any molar will do).
