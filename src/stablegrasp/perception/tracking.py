@@ -106,15 +106,14 @@ class Tracker:
         old_xy = np.array([d.center_xy for d in old]).reshape(-1, 2)
         if pushed is not None:
             old_xy = pushed.carried(old_xy)
-        pairs = match(old_xy, np.array([d.center_xy for d in detections]).reshape(-1, 2), self.gate_m,
-                      self.pair_cost(old, detections))
+        new_xy = np.array([d.center_xy for d in detections]).reshape(-1, 2)
+        pairs = match(old_xy, new_xy, self.gate_m, self.pair_cost(old, detections))
         gone = sorted(set(range(len(old))) - {i for i, _ in pairs})
         new = sorted(set(range(len(detections))) - {j for _, j in pairs})
         if not taken and len(gone) == 1 and len(new) == 1 and np.hypot(
-                *np.subtract(old_xy[gone[0]], detections[new[0]].center_xy)) < self.reach_m:
+                *np.subtract(old_xy[gone[0]], new_xy[new[0]])) < self.reach_m:
             pairs.append((gone[0], new[0]))
         ids = {j: old[i].id for i, j in pairs}
-        new_xy = np.array([d.center_xy for d in detections]).reshape(-1, 2)
         doubtful = {j for i, j in pairs if not self._clear(old_xy[i], new_xy, j)}
         tracked = []
         for k, d in enumerate(detections):
@@ -122,12 +121,11 @@ class Tracker:
                 ids[k] = self._next_id
                 self._next_id += 1
             tracked.append(replace(d, id=ids[k]))
+            looks = Counter() if k in doubtful else self._looks.get(ids[k], Counter())
+            looks[d.class_name] += 1
+            self._looks[ids[k]] = looks
         self._known = tracked
         self._next_id = max([self._next_id, *(d.id + 1 for d in tracked)])
-        for k, d in enumerate(tracked):
-            if k in doubtful:
-                self._looks[d.id] = Counter()
-            self._looks.setdefault(d.id, Counter())[d.class_name] += 1
         return [replace(d, class_name=self.voted_class(d.id)) for d in tracked]
 
     @staticmethod
